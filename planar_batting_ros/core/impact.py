@@ -1,0 +1,243 @@
+r"""Chatterjee–Ruina rigid-body impact law (paper §III, Eqs. (1)–(6)), vectorized over N contacts.
+
+One contact between a moving object and a surface (a wall, or the bat, a kinematic body whose
+contact-point velocity is subtracted from the object's) is described by
+
+- ``V``: the relative velocity of the contact point, object minus surface, before impact;
+- ``n``: the unit contact normal, pointing from the surface into the object, so that the bodies
+  approach when ``n^T V < 0``;
+- ``K = M^-1 = I_2 / m + r_perp r_perp^T / I``: the object's local inverse mass matrix at the
+  contact point (``r`` the offset of the contact point from the centre of mass,
+  ``r_perp = (-r_y, r_x)``), the change of the contact point's velocity per unit impulse.
+
+The impulse on the object is built from two plastic (zero-restitution) impulses:
+
+    P_I  = -(n^T V / n^T K n) n                          (1)  frictionless, normal only
+    P_II = -M V                                          (2)  sticking: contact point stops
+    Pbar = (1 + e) P_I + (1 + e_t) (P_II - P_I)          (3)  candidate
+    P    = (1 + e) P_I + k (P_II - P_I)                  (4)
+
+    k = 1 + e_t                                          if ||Pbar - n n^T Pbar|| <= mu n^T Pbar
+    k = mu (1 + e) n^T P_I
+        / (||P_II - n n^T P_II|| - mu n^T (P_II - P_I))  otherwise                        (5)
+
+with restitution ``0 <= e <= 1``, tangential restitution ``-1 <= e_t <= 1`` and friction ``mu``
+(defaults of the world: 0.95, 0.75, 0.8). Eq. (6) then adds isotropic Gaussian noise to P
+(sigma 1e-4 N s per component by default), see :func:`impulse_noise`.
+
+Correction: the paper prints the cone test of Eq. (5) as ``||Pbar - n n^T P_II|| <= mu n^T Pbar``.
+That subtracts the wrong normal part from the candidate; taken literally it sends some in-cone
+candidates to the projection branch, whose k then falls outside [0, 1 + e_t] (above 2, or
+negative), and about one random impact in a hundred gains energy (``test/core/test_impact.py``
+keeps a counterexample). The test above is the one that means "Pbar lies in the friction cone".
+The projection branch's k is right as printed: it is the k at which P of Eq. (4) reaches the
+cone's surface.
+
+Why the law behaves (what the tests check): ``n^T K (P_II - P_I) = 0``, so the tangential part
+never changes the normal velocity: after the impact it is ``-e`` times the one before. In the
+metric of K the two parts are orthogonal, and the kinetic energy changes by
+``((e^2 - 1) ||P_I||_K^2 + ((k - 1)^2 - 1) ||P_II - P_I||_K^2) / 2``, which is never positive for
+``0 <= e <= 1`` and ``0 <= k <= 2``, and zero for ``e = 1, k = 2`` (``e_t = 1`` in the cone).
+
+All functions take arrays over N contacts: vectors as ``(N, 2)`` ndarrays, per-contact scalars as
+``(N,)`` ndarrays or plain scalars, which broadcast. A single contact is passed as N = 1.
+"""
+
+import numpy as np
+
+from planar_batting_ros.errors import ConfigError
+
+
+def local_inverse_mass(offset, mass, inertia):
+    """Local inverse mass matrix of a planar rigid body at a point of it.
+
+    Parameters
+    ----------
+    offset : (N, 2) ndarray
+        Contact point minus the body's centre of mass [m].
+    mass : (N,) ndarray or float
+        Mass of the body [kg].
+    inertia : (N,) ndarray or float
+        Moment of inertia about the centre of mass [kg m^2].
+
+    Returns
+    -------
+    (N, 2, 2) ndarray
+        ``K = M^-1 = I_2 / m + r_perp r_perp^T / I`` [1/kg]: the change of the point's velocity
+        [m/s] per unit impulse [N s] applied there. Symmetric positive definite.
+    """
+    r_perp = _perp(np.asarray(offset, dtype=float))
+    count = r_perp.shape[0]
+    mass = np.broadcast_to(np.asarray(mass, dtype=float), (count,))
+    inertia = np.broadcast_to(np.asarray(inertia, dtype=float), (count,))
+    translational = np.eye(2) / mass[:, None, None]
+    rotational = r_perp[:, :, None] * r_perp[:, None, :] / inertia[:, None, None]
+    return translational + rotational
+
+
+def impact_impulse(relative_velocity, normal, offset, mass, inertia, restitution,
+                   tangential_restitution, friction):
+    """Impulse on the object at each contact, Eqs. (1)–(5) with the corrected cone test.
+
+    Parameters
+    ----------
+    relative_velocity : (N, 2) ndarray
+        Velocity of the object's contact point minus the surface's contact-point velocity,
+        before the impact [m/s].
+    normal : (N, 2) ndarray
+        Unit contact normal, pointing from the surface into the object.
+    offset : (N, 2) ndarray
+        Contact point minus the object's centre of mass [m].
+    mass : (N,) ndarray or float
+        Object mass [kg].
+    inertia : (N,) ndarray or float
+        Object moment of inertia about its centre of mass [kg m^2].
+    restitution : (N,) ndarray or float
+        Coefficient of restitution e, in [0, 1].
+    tangential_restitution : (N,) ndarray or float
+        Coefficient of tangential restitution e_t, in [-1, 1].
+    friction : (N,) ndarray or float
+        Coefficient of friction mu, >= 0.
+
+    Returns
+    -------
+    (N, 2) ndarray
+        Impulse on the object [N s]; the surface receives its negative. Contacts whose bodies
+        separate or slide along each other (``n^T V >= 0``) get exactly zero.
+    """
+    velocity = np.asarray(relative_velocity, dtype=float)
+    normal = np.asarray(normal, dtype=float)
+    count = velocity.shape[0]
+    e, e_t, mu = (np.broadcast_to(np.asarray(value, dtype=float), (count,))
+                  for value in (restitution, tangential_restitution, friction))
+
+    inverse_mass = local_inverse_mass(offset, mass, inertia)
+    normal_velocity = _dot(normal, velocity)
+    # Separating contacts are zeroed at the end; clamping here keeps their arithmetic harmless.
+    approach_speed = np.maximum(-normal_velocity, 0.0)
+    normal_compliance = _dot(normal, _matvec(inverse_mass, normal))
+    plastic = (approach_speed / normal_compliance)[:, None] * normal
+    sticking = -_matvec(_inverse_2x2(inverse_mass), velocity)
+    tangential_part = sticking - plastic
+
+    k = _tangential_factor(normal, plastic, sticking, e, e_t, mu)
+    impulse = (1.0 + e)[:, None] * plastic + k[:, None] * tangential_part
+    return np.where((normal_velocity < 0.0)[:, None], impulse, 0.0)
+
+
+def apply_impulse(velocity, angular_velocity, impulse, offset, mass, inertia):
+    """Velocities of a planar rigid body just after an impulse at a point of it.
+
+    Parameters
+    ----------
+    velocity : (N, 2) ndarray
+        Velocity of the centre of mass before [m/s].
+    angular_velocity : (N,) ndarray
+        Spin before [rad/s], counter-clockwise positive.
+    impulse : (N, 2) ndarray
+        Impulse on the body [N s].
+    offset : (N, 2) ndarray
+        Point of application minus the centre of mass [m].
+    mass : (N,) ndarray or float
+        Mass [kg].
+    inertia : (N,) ndarray or float
+        Moment of inertia about the centre of mass [kg m^2].
+
+    Returns
+    -------
+    new_velocity : (N, 2) ndarray
+        ``v + P / m`` [m/s].
+    new_angular_velocity : (N,) ndarray
+        ``w + (r x P) / I`` [rad/s], with the 2-D cross product ``r_x P_y - r_y P_x``.
+    """
+    impulse = np.asarray(impulse, dtype=float)
+    offset = np.asarray(offset, dtype=float)
+    mass = np.asarray(mass, dtype=float)
+    inertia = np.asarray(inertia, dtype=float)
+    new_velocity = np.asarray(velocity, dtype=float) + impulse / mass[..., None]
+    angular_impulse = offset[:, 0] * impulse[:, 1] - offset[:, 1] * impulse[:, 0]
+    new_angular_velocity = np.asarray(angular_velocity, dtype=float) + angular_impulse / inertia
+    return new_velocity, new_angular_velocity
+
+
+def impulse_noise(count, stddev, rng):
+    """Additive impact noise epsilon of Eq. (6), ``P' = P + epsilon``.
+
+    Parameters
+    ----------
+    count : int
+        Number of contacts N.
+    stddev : float
+        Standard deviation of each impulse component [N s], >= 0.
+    rng : numpy.random.Generator
+        Source of the draws.
+
+    Returns
+    -------
+    (N, 2) ndarray
+        Independent zero-mean Gaussian components [N s]. For ``stddev == 0`` (the noise-free
+        world of strategy A) zeros, drawn without touching ``rng``, so switching the noise off
+        leaves every other random stream unchanged.
+
+    Raises
+    ------
+    ConfigError
+        If ``stddev`` is negative.
+    """
+    if stddev < 0.0:
+        raise ConfigError(f"impulse noise stddev must be >= 0, got {stddev}")
+    if stddev == 0.0:
+        return np.zeros((count, 2))
+    return rng.normal(0.0, stddev, size=(count, 2))
+
+
+def _tangential_factor(normal, plastic, sticking, e, e_t, mu):
+    """k of Eq. (5), the weight of ``P_II - P_I`` in Eq. (4); (N,) ndarray."""
+    tangential_part = sticking - plastic
+    candidate = (1.0 + e)[:, None] * plastic + (1.0 + e_t)[:, None] * tangential_part
+    in_cone = _tangential_norm(normal, candidate) <= mu * _dot(normal, candidate)
+
+    stick = 1.0 + e_t
+    numerator = mu * (1.0 + e) * _dot(normal, plastic)
+    denominator = _tangential_norm(normal, sticking) - mu * _dot(normal, tangential_part)
+    # Outside the cone (1 + e_t) * denominator > numerator >= 0, so the denominator is positive
+    # there; it reaches zero only for head-on impacts and rounding-level cone misses, where the
+    # candidate is in the cone and k = 1 + e_t is the answer.
+    projected = np.divide(numerator, denominator, out=stick.copy(), where=denominator > 0.0)
+    # The projected k is below 1 + e_t whenever the candidate leaves the cone; the minimum only
+    # absorbs rounding at the cone's surface. Together with the guard this makes the result equal
+    # min(1 + e_t, projected) either way, so a rounding-level disagreement between the cone test
+    # and the projection can never pick a k outside [0, 1 + e_t].
+    return np.where(in_cone, stick, np.minimum(projected, stick))
+
+
+def _perp(vectors):
+    """Vectors rotated by +90 degrees, ``(x, y) -> (-y, x)``; (N, 2) ndarray."""
+    return np.stack((-vectors[:, 1], vectors[:, 0]), axis=-1)
+
+
+def _dot(a, b):
+    """Row-wise dot products of two (N, 2) ndarrays; (N,) ndarray."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
+
+
+def _tangential_norm(normal, vectors):
+    """``||P - n n^T P||`` for unit n, computed as ``|n x P|``; (N,) ndarray."""
+    return np.abs(normal[:, 0] * vectors[:, 1] - normal[:, 1] * vectors[:, 0])
+
+
+def _matvec(matrices, vectors):
+    """Row-wise products of (N, 2, 2) matrices and (N, 2) vectors; (N, 2) ndarray."""
+    return np.einsum("nij,nj->ni", matrices, vectors)
+
+
+def _inverse_2x2(matrices):
+    """Inverses of (N, 2, 2) matrices by the adjugate formula; (N, 2, 2) ndarray.
+
+    For the local inverse mass matrix ``det K = (1/m) (1/m + |r|^2 / I) > 0``, so no guard is
+    needed.
+    """
+    a, b = matrices[:, 0, 0], matrices[:, 0, 1]
+    c, d = matrices[:, 1, 0], matrices[:, 1, 1]
+    adjugate = np.stack((np.stack((d, -b), axis=-1), np.stack((-c, a), axis=-1)), axis=-2)
+    return adjugate / (a * d - b * c)[:, None, None]
