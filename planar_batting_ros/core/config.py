@@ -1,0 +1,227 @@
+"""The world's configuration: table, bat, goal, camera, objects and serve (DESIGN §3).
+
+Defaults live here, once; ``config/world.yaml`` mirrors them (a test checks that they agree) and
+:func:`load_world_config` reads such a file, overriding only the keys it names. Every value is
+checked by ``validate()``; a bad value raises :class:`ConfigError` naming the key and the allowed
+range.
+
+Conventions: SI units, world frame at the bat joint, x right, y up. A wall is a segment from
+``start`` to ``end`` with the table's interior on its right (the walls are listed clockwise).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from planar_batting_ros.errors import ConfigError
+
+
+def _require(ok: bool, key: str, allowed: str, value) -> None:
+    if not ok:
+        raise ConfigError(f"{key} must be {allowed}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Wall:
+    name: str
+    start: tuple[float, float]
+    end: tuple[float, float]
+
+    @property
+    def inward_normal(self) -> np.ndarray:
+        """(2,) unit normal pointing into the table (the right of start -> end)."""
+        d = np.subtract(self.end, self.start)
+        return np.array([d[1], -d[0]]) / np.hypot(*d)
+
+    @property
+    def offset(self) -> float:
+        """``c`` in the wall's half-plane ``inward_normal . p >= c``."""
+        return float(self.inward_normal @ np.asarray(self.start))
+
+
+@dataclass(frozen=True)
+class BatConfig:
+    """A revolute arm with its joint at the origin; theta = 0 points along +x."""
+
+    length: float = 8.0
+    angle_min: float = -math.pi / 6
+    angle_max: float = math.pi / 6
+    velocity_limit: float = 1.0  # [rad/s]
+    acceleration_limit: float = 4.0  # [rad/s^2]
+
+    def validate(self, prefix: str = "bat") -> None:
+        _require(self.length > 0, f"{prefix}.length", "> 0 [m]", self.length)
+        _require(-math.pi / 2 < self.angle_min < self.angle_max < math.pi / 2,
+                 f"{prefix}.angle_min/angle_max", "-pi/2 < angle_min < angle_max < pi/2 [rad]",
+                 (self.angle_min, self.angle_max))
+        _require(self.velocity_limit > 0, f"{prefix}.velocity_limit", "> 0 [rad/s]",
+                 self.velocity_limit)
+        _require(self.acceleration_limit > 0, f"{prefix}.acceleration_limit", "> 0 [rad/s^2]",
+                 self.acceleration_limit)
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    center: tuple[float, float] = (7.0, 3.0)
+    radius: float = 0.8  # drawn radius [m]; passes are counted per delta
+    deltas: tuple[float, ...] = tuple(round(0.07 + 0.01 * i, 2) for i in range(9))
+
+    def validate(self, prefix: str = "goal") -> None:
+        _require(self.radius > 0, f"{prefix}.radius", "> 0 [m]", self.radius)
+        _require(len(self.deltas) > 0 and all(d > 0 for d in self.deltas), f"{prefix}.deltas",
+                 "a non-empty list of distances > 0 [m]", self.deltas)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """A planar pinhole camera: optical axis +x, screen axis +y, screen u in [-h, h]."""
+
+    center: tuple[float, float] = (-8.0, 2.5)
+    focal_length: float = 1.5
+    screen_half_width: float = 1.0
+    noise_stddev: float = 0.1  # endpoint noise [screen units]
+    rate: float = 50.0  # [Hz]
+
+    def validate(self, prefix: str = "camera") -> None:
+        _require(self.focal_length > 0, f"{prefix}.focal_length", "> 0", self.focal_length)
+        _require(self.screen_half_width > 0, f"{prefix}.screen_half_width", "> 0",
+                 self.screen_half_width)
+        _require(self.noise_stddev >= 0, f"{prefix}.noise_stddev", ">= 0", self.noise_stddev)
+        _require(0 < self.rate <= 1000, f"{prefix}.rate", "in (0, 1000] [Hz]", self.rate)
+
+
+@dataclass(frozen=True)
+class ServeConfig:
+    """The distribution new objects are drawn from (uniform in each box, shape uniform)."""
+
+    x_range: tuple[float, float] = (1.0, 7.0)
+    y_range: tuple[float, float] = (3.0, 7.0)
+    speed_range: float = 0.5  # each velocity component in [-s, s] [m/s]
+    spin_range: float = 1.0  # angular velocity in [-w, w] [rad/s]
+    delay_after_drain: float = 2.0  # [s]
+
+    def validate(self, prefix: str = "serve") -> None:
+        for key, (lo, hi) in (("x_range", self.x_range), ("y_range", self.y_range)):
+            _require(lo <= hi, f"{prefix}.{key}", "[low, high] with low <= high", (lo, hi))
+        _require(self.speed_range >= 0, f"{prefix}.speed_range", ">= 0 [m/s]", self.speed_range)
+        _require(self.spin_range >= 0, f"{prefix}.spin_range", ">= 0 [rad/s]", self.spin_range)
+        _require(self.delay_after_drain >= 0, f"{prefix}.delay_after_drain", ">= 0 [s]",
+                 self.delay_after_drain)
+
+
+def _default_walls() -> tuple[Wall, ...]:
+    return (Wall("left", (-0.3, -5.0), (-0.3, 8.0)),
+            Wall("ceiling", (-0.3, 8.0), (8.5, 8.0)),
+            Wall("right", (8.5, 8.0), (8.5, -5.0)))
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    gravity: tuple[float, float] = (0.0, -1.0)  # [m/s^2], an inclined table
+    restitution: float = 0.95  # e
+    tangential_restitution: float = 0.75  # e_t
+    friction: float = 0.8  # mu
+    impulse_noise_stddev: float = 1e-4  # Eq. (6), per impulse component [N s]
+    # Approach speeds below this are treated as resting contact (plastic, no bounce) so that a
+    # body settles instead of chattering forever [m/s].
+    resting_speed: float = 0.01
+    walls: tuple[Wall, ...] = field(default_factory=_default_walls)
+    drain_height: float = -5.0  # a centre of mass below this has left the table [m]
+    density: float = 0.0025  # areal density of the objects [kg/m^2]
+    bat: BatConfig = field(default_factory=BatConfig)
+    goal: GoalConfig = field(default_factory=GoalConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    serve: ServeConfig = field(default_factory=ServeConfig)
+    trial_duration: float = 200.0  # [s]
+
+    def validate(self) -> WorldConfig:
+        _require(0 <= self.restitution <= 1, "restitution", "in [0, 1]", self.restitution)
+        _require(-1 <= self.tangential_restitution <= 1, "tangential_restitution", "in [-1, 1]",
+                 self.tangential_restitution)
+        _require(self.friction >= 0, "friction", ">= 0", self.friction)
+        _require(self.impulse_noise_stddev >= 0, "impulse_noise_stddev", ">= 0 [N s]",
+                 self.impulse_noise_stddev)
+        _require(self.resting_speed >= 0, "resting_speed", ">= 0 [m/s]", self.resting_speed)
+        _require(self.density > 0, "density", "> 0 [kg/m^2]", self.density)
+        _require(self.trial_duration > 0, "trial_duration", "> 0 [s]", self.trial_duration)
+        _require(len(self.walls) > 0, "walls", "a non-empty list", self.walls)
+        for i, wall in enumerate(self.walls):
+            _require(wall.start != wall.end, f"walls[{i}]", "a segment with start != end",
+                     wall.start)
+        self.bat.validate()
+        self.goal.validate()
+        self.camera.validate()
+        self.serve.validate()
+        return self
+
+
+_SECTIONS = {"bat": BatConfig, "goal": GoalConfig, "camera": CameraConfig, "serve": ServeConfig}
+
+
+def _as_tuple(value):
+    return tuple(_as_tuple(v) for v in value) if isinstance(value, list) else value
+
+
+def _build(cls, data: dict, prefix: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{prefix or 'the file'} must be a mapping, got {data!r}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown key {prefix}{unknown[0]!r}; allowed: {', '.join(known)}")
+    values = {}
+    for key, value in data.items():
+        if key in _SECTIONS and cls is WorldConfig:
+            values[key] = _build(_SECTIONS[key], value, f"{key}.")
+        elif key == "walls":
+            values[key] = tuple(_build(Wall, w, f"walls[{i}].") for i, w in enumerate(value))
+        else:
+            values[key] = _as_tuple(value)
+    try:
+        return cls(**values)
+    except TypeError as error:
+        raise ConfigError(f"{prefix or 'world config'}: {error}") from None
+
+
+def world_config_from_dict(data: dict) -> WorldConfig:
+    """Build and validate a :class:`WorldConfig` from a (partial) mapping, e.g. parsed YAML."""
+    return _build(WorldConfig, data or {}, "").validate()
+
+
+def load_world_config(path: str | Path | None = None) -> WorldConfig:
+    """Read a world YAML file (``None``: the defaults) and validate it."""
+    if path is None:
+        return WorldConfig().validate()
+    try:
+        text = Path(path).read_text()
+    except OSError as error:
+        raise ConfigError(f"cannot read world config {path}: {error.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ConfigError(f"{path} is not valid YAML: {error}") from None
+    return world_config_from_dict(data)
+
+
+def world_config_to_dict(config: WorldConfig) -> dict:
+    """The inverse of :func:`world_config_from_dict`, with lists in place of tuples."""
+    def plain(value):
+        if isinstance(value, tuple):
+            return [plain(v) for v in value]
+        return value
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = {k: plain(v) for k, v in dataclasses.asdict(value).items()}
+        elif f.name == "walls":
+            out[f.name] = [{k: plain(v) for k, v in dataclasses.asdict(w).items()} for w in value]
+        else:
+            out[f.name] = plain(value)
+    return out

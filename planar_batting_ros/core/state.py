@@ -1,0 +1,64 @@
+"""The state of N rigid bodies on the table as a structure of arrays.
+
+One body is the world's object; N bodies are the filter's particles or the planner's rollouts.
+The 7-D state of the paper (x, y, phi, xdot, ydot, phidot, d) maps to ``position`` (N, 2) [m],
+``angle`` (N,) [rad], ``velocity`` (N, 2) [m/s], ``angular_velocity`` (N,) [rad/s] and ``shape``
+(N,) shape ids. ``angle`` is the rotation of the body frame (centre of mass at the origin, see
+:mod:`planar_batting_ros.core.shapes`) and is kept unwrapped by flight; wrap it where a reader
+needs it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class BodyState:
+    position: np.ndarray
+    angle: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    shape: np.ndarray
+
+    @classmethod
+    def from_arrays(cls, x, y, angle, vx, vy, angular_velocity, shape) -> BodyState:
+        """Bodies from per-coordinate values (scalars broadcast)."""
+        x, y, angle, vx, vy, w, shape = np.broadcast_arrays(
+            *(np.atleast_1d(np.asarray(v)) for v in (x, y, angle, vx, vy, angular_velocity,
+                                                      shape)))
+        return cls(np.stack([x, y], axis=1).astype(float), angle.astype(float),
+                   np.stack([vx, vy], axis=1).astype(float), w.astype(float),
+                   shape.astype(np.intp))
+
+    def __len__(self) -> int:
+        return len(self.angle)
+
+    def copy(self) -> BodyState:
+        return BodyState(self.position.copy(), self.angle.copy(), self.velocity.copy(),
+                         self.angular_velocity.copy(), self.shape.copy())
+
+    def take(self, index) -> BodyState:
+        """A new state of the bodies ``index`` (an index array or boolean mask)."""
+        return BodyState(self.position[index], self.angle[index], self.velocity[index],
+                         self.angular_velocity[index], self.shape[index])
+
+    def put(self, index, other: BodyState) -> None:
+        """Overwrite the bodies ``index`` with ``other``'s, in place."""
+        self.position[index] = other.position
+        self.angle[index] = other.angle
+        self.velocity[index] = other.velocity
+        self.angular_velocity[index] = other.angular_velocity
+        self.shape[index] = other.shape
+
+    def as_matrix(self) -> np.ndarray:
+        """(N, 7) rows (x, y, phi, vx, vy, omega, shape) in the paper's order."""
+        return np.column_stack([self.position, self.angle, self.velocity,
+                                self.angular_velocity, self.shape])
+
+    @classmethod
+    def from_matrix(cls, rows: np.ndarray) -> BodyState:
+        rows = np.atleast_2d(rows)
+        return cls.from_arrays(*rows.T[:6], rows[:, 6].round().astype(np.intp))
