@@ -1,0 +1,1 @@
+"""The rclpy nodes: one module per node; each converts messages <-> core objects."""
