@@ -73,7 +73,8 @@ $(STAMPS)/package: $(PACKAGE_SOURCES) | $(STAMPS)/msgs
 	@mkdir -p $(STAMPS) && touch $@
 
 colcon-check: install
-	$(VPY) -m pip install --no-input -q -r requirements-colcon.txt
+	$(VPY) -m pip install --no-input -r requirements-colcon.txt > build/pip-colcon.log 2>&1 \
+	  || { grep -v '^WARNING: Location' build/pip-colcon.log | tail -30 >&2; exit 1; }
 	rm -rf build/colcon && mkdir -p build/colcon
 	PATH="$(VENV)/bin:$$PATH" $(VENV)/bin/colcon --log-base build/colcon/log build \
 	  --base-paths . msg_defs --build-base build/colcon/build --install-base build/colcon/install \

@@ -360,6 +360,20 @@ class ProcessGraph:
         return codes
 
 
+def child_pids(parent=None):
+    """Pids of the live (non-zombie) children of ``parent`` (default: this process)."""
+    parent = os.getpid() if parent is None else parent
+    children = []
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        with contextlib.suppress(OSError):
+            fields = (proc / 'stat').read_text().rsplit(')', 1)[1].split()
+            if int(fields[1]) == parent and fields[0] != 'Z':
+                children.append(int(proc.name))
+    return sorted(children)
+
+
 def shm_files():
     """The Fast DDS shared-memory files now in ``/dev/shm``."""
     files = set()
@@ -368,7 +382,7 @@ def shm_files():
     return files
 
 
-def _shm_files_in_use():
+def shm_files_in_use():
     """``/dev/shm`` files that some live process has open or mapped."""
     used = set()
     for proc in Path('/proc').iterdir():
@@ -388,7 +402,7 @@ def _shm_files_in_use():
 def remove_stale_shm(before):
     """Remove Fast DDS files that appeared since ``before`` (a :func:`shm_files` result) and that
     no live process uses; return the removed paths. Files of other sessions still in use stay."""
-    stale = (shm_files() - set(before)) - _shm_files_in_use()
+    stale = (shm_files() - set(before)) - shm_files_in_use()
     removed = []
     for path in sorted(stale):
         with contextlib.suppress(FileNotFoundError):

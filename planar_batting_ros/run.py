@@ -17,6 +17,7 @@ from this process's pid; discovery is always limited to localhost (see
 
 import argparse
 import os
+import shutil
 import sys
 import time
 
@@ -88,25 +89,35 @@ def main(argv=None):
         if not startable:
             print('no node executable exists yet: nothing to run')
             return 0
-        shm_before = launching.shm_files()
-        names = [name for name, _ in startable]
-        with launching.ProcessGraph(env, log_dir=args.log_dir) as graph:
-            try:
-                run_graph(graph, names, args)
-            except KeyboardInterrupt:
-                print('interrupted: stopping the graph')
-            codes = graph.close()
-        launching.remove_stale_shm(shm_before)
+        return run_and_report(env, [name for name, _ in startable], args)
     except PlanarBattingError as error:
         print(f'error: {str(error).splitlines()[0]}', file=sys.stderr)
         return 1
+
+
+def run_and_report(env, names, args):
+    """Run the graph, stop it, print exit codes; keep the process logs only on failure."""
+    shm_before = launching.shm_files()
+    problem = None
+    with launching.ProcessGraph(env, log_dir=args.log_dir) as graph:
+        try:
+            run_graph(graph, names, args)
+        except KeyboardInterrupt:
+            print('interrupted: stopping the graph')
+        except launching.LaunchError as error:
+            problem = str(error).splitlines()[0]
+        codes = graph.close()
+    launching.remove_stale_shm(shm_before)
     for name, code in codes.items():
         print(f'stopped {name}: exit code {code}')
     failed = [name for name, code in codes.items() if code != 0]
-    if failed:
-        print(f'error: not every node exited cleanly: {", ".join(failed)} '
-              f'(output in {graph.log_dir})', file=sys.stderr)
+    if failed and not problem:
+        problem = f'not every node exited cleanly: {", ".join(failed)}'
+    if problem:
+        print(f'error: {problem} (process output in {graph.log_dir})', file=sys.stderr)
         return 1
+    if args.log_dir is None:
+        shutil.rmtree(graph.log_dir, ignore_errors=True)
     return 0
 
 

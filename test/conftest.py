@@ -20,7 +20,9 @@ Fixtures
 The session removes the Fast DDS ``/dev/shm`` files it created once everything has stopped.
 """
 
+import contextlib
 import os
+import signal
 import time
 
 import pytest
@@ -42,6 +44,13 @@ def pytest_report_header(config):
 def pytest_sessionfinish(session, exitstatus):
     for graph in list(_LIVE_GRAPHS):
         graph.close()
+    leftovers = launching.child_pids()
+    for pid in leftovers:  # a test started a process outside ros_graph and left it running
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    if leftovers:
+        print(f'\nerror: the test session left processes running: {leftovers} (killed)')
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
     launching.remove_stale_shm(_SHM_BEFORE)
 
 

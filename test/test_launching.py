@@ -122,3 +122,15 @@ def test_wait_times_out_naming_what_is_missing(ros_graph):
 def test_start_executable_rejects_unknown_names(ros_graph):
     with pytest.raises(launching.LaunchError, match='not an executable file'):
         ros_graph.start_executable('no_such_node')
+
+
+def test_stale_shared_memory_files_are_removed(ros_graph):
+    echo = os.path.join(os.path.dirname(__file__), 'integration', 'msg_echo.py')
+    before = launching.shm_files()
+    ros_graph.start('msg_echo', [sys.executable, echo, 'Belief'])
+    ros_graph.wait_for_nodes(['msg_echo'], timeout=30)
+    assert launching.shm_files() - before, 'Fast DDS made no /dev/shm files: nothing to test'
+    assert ros_graph.stop() == {'msg_echo': 0}
+    launching.remove_stale_shm(before)
+    left = launching.shm_files() - before
+    assert not left - launching.shm_files_in_use(), 'stale files were left behind'
