@@ -23,7 +23,8 @@ def _take(value, index):
 
 @dataclass(frozen=True)
 class BatMotion:
-    """Cubic Hermite bat angle over ``[0, duration]``: ``theta(s)``, ``theta'(s)``, ``theta''(s)``."""
+    """Cubic Hermite bat angle over ``[0, duration]``: ``theta(s)``, ``theta'(s)``,
+    ``theta''(s)`` [rad, rad/s, rad/s^2]; fields are scalars or (N,) ndarrays."""
 
     theta0: float | np.ndarray
     rate0: float | np.ndarray
@@ -86,39 +87,65 @@ class JointFollower:
 
     Each control period the follower picks one constant acceleration, within the acceleration
     limit, towards a velocity that (a) heads for the setpoint and arrives with the setpoint's
-    velocity, (b) stays within the velocity limit, and (c) can always be braked to rest before
-    the angle limits. Whatever the setpoints, the joint's angle, velocity and acceleration stay
-    within ``BatConfig``'s limits.
+    velocity, (b) stays within the velocity limit, and (c) keeps the joint able to stop before
+    the angle limits. (c) is the invariant ``d >= v^2 / (2 a)`` (distance d to the limit ahead,
+    speed v towards it, acceleration limit a), imposed on the state at the *end* of the step,
+    and, when the joint reverses within the step, on the turning point. It holds at the start
+    (the constructor clips the initial speed to it), so it can always be kept: braking at the
+    limit maps a state that satisfies it to one that does. Whatever the setpoints, the joint's
+    angle, velocity and acceleration then stay within ``BatConfig``'s limits.
     """
 
     def __init__(self, config: BatConfig, theta: float = 0.0, rate: float = 0.0):
         self.config = config
+        a = config.acceleration_limit
         self.theta = float(np.clip(theta, config.angle_min, config.angle_max))
-        self.rate = float(np.clip(rate, -config.velocity_limit, config.velocity_limit))
+        up = np.sqrt(2 * a * (config.angle_max - self.theta))
+        down = np.sqrt(2 * a * (self.theta - config.angle_min))
+        self.rate = float(np.clip(rate, -min(down, config.velocity_limit),
+                                  min(up, config.velocity_limit)))
 
-    def _braking_speed(self, distance: float, dt: float) -> float:
-        """Largest speed from which braking at the limit, in steps of dt, stops within distance.
+    def _end_rate_bound(self, distance: float, rate: float, dt: float) -> float:
+        """Largest end-of-step rate towards a limit ``distance`` ahead, starting at ``rate``.
 
-        Braking from v = k a dt takes k steps and covers a dt^2 k (k + 1) / 2 (the position
-        integrates each step's mean velocity), so v <= a dt (sqrt(1/4 + 2 d / (a dt^2)) - 1/2).
+        The end state must satisfy ``d1 >= max(v1, 0)^2 / (2 a)`` with
+        ``d1 = d - (v + v1) dt / 2`` (constant acceleration): a quadratic in v1 for v1 >= 0;
+        when even v1 = 0 overshoots, the bound is the v1 < 0 that ends exactly at the limit.
         """
         a = self.config.acceleration_limit
-        distance = max(distance, 0.0)
-        return a * dt * (np.sqrt(0.25 + 2 * distance / (a * dt * dt)) - 0.5)
+        slack = distance - 0.5 * rate * dt
+        if slack >= 0.0:
+            return a * (np.sqrt(0.25 * dt * dt + 2.0 * slack / a) - 0.5 * dt)
+        return 2.0 * distance / dt - rate
+
+    def _turning_bound(self, distance: float, rate: float, dt: float) -> float:
+        """Largest acceleration (towards the limit) whose turning point stays within it.
+
+        Only a joint that reverses within the step (end rate below zero) has a turning point
+        inside it, at ``v^2 / (2 |acc|)`` past its start.
+        """
+        if rate <= 0.0 or distance >= 0.5 * rate * dt:
+            return np.inf
+        return -rate * rate / (2.0 * max(distance, 1e-300))
 
     def step(self, target_theta: float, target_rate: float, dt: float) -> BatMotion:
         """Advance the joint by dt towards the setpoint; return the motion over the step."""
         cfg = self.config
-        error = target_theta - self.theta
-        # Closing the error within one period where braking allows it keeps the joint from chattering
-        # about the setpoint.
-        approach = np.sign(error) * min(self._braking_speed(abs(error), dt), abs(error) / dt)
-        desired = np.clip(target_rate + approach, -cfg.velocity_limit, cfg.velocity_limit)
-        desired = min(desired, self._braking_speed(cfg.angle_max - self.theta, dt))
-        desired = max(desired, -self._braking_speed(self.theta - cfg.angle_min, dt))
-        acceleration = float(np.clip((desired - self.rate) / dt, -cfg.acceleration_limit,
-                                     cfg.acceleration_limit))
+        a = cfg.acceleration_limit
+        error = float(target_theta) - self.theta
+        # Closing the error within one period where braking allows it keeps the joint from
+        # chattering about the setpoint.
+        approach = np.sign(error) * min(np.sqrt(2 * a * abs(error)), abs(error) / dt)
+        desired = float(np.clip(target_rate + approach, -cfg.velocity_limit,
+                                cfg.velocity_limit))
+        up, down = cfg.angle_max - self.theta, self.theta - cfg.angle_min
+        desired = min(desired, self._end_rate_bound(up, self.rate, dt))
+        desired = max(desired, -self._end_rate_bound(down, -self.rate, dt))
+        acceleration = float(np.clip((desired - self.rate) / dt, -a, a))
+        acceleration = min(acceleration, self._turning_bound(up, self.rate, dt))
+        acceleration = max(acceleration, -self._turning_bound(down, -self.rate, dt))
         motion = BatMotion.constant_acceleration(self.theta, self.rate, acceleration, dt)
+        # The clip only absorbs rounding: the bounds above keep theta1 within the limits.
         self.theta = float(np.clip(motion.theta1, cfg.angle_min, cfg.angle_max))
         self.rate = float(motion.rate1)
         return BatMotion(motion.theta0, motion.rate0, self.theta, self.rate, dt)
