@@ -1,0 +1,270 @@
+"""The planar pinhole camera: exact projection, sensor model and likelihood (paper Eq. (9)).
+
+Projection
+----------
+The camera sits at ``c`` with its optical axis along +x and its screen axis along +y. A world
+point ``p`` with ``p_x > c_x`` seen along the bearing ``b = atan2(p_y - c_y, p_x - c_x)`` lands at
+the screen coordinate
+
+    u = f (p_y - c_y) / (p_x - c_x) = f tan b.
+
+``u`` increases with ``b``, so the image of a convex body is the segment between the bearings of
+its two tangent rays from ``c``. A ray at bearing ``b`` has direction ``d(b) = (cos b, sin b)`` and
+upward normal ``n(b) = (-sin b, cos b)``. The body (centre of mass ``x``, angle ``phi``, support
+function ``h`` in its own frame, see :mod:`planar_batting_ros.core.shapes`) touches the ray from
+below when the highest body point lies on it:
+
+    F_+(b) = n(b) . (x - c) + h(b + pi/2 - phi) = 0          (upper tangent),
+    F_-(b) = -n(b) . (x - c) + h(b - pi/2 - phi) = 0         (lower tangent, downward normal),
+
+with the analytic derivative ``F_s'(b) = -s d(b) . (x - c) + h'(b + s pi/2 - phi)``, which equals
+minus the distance from ``c`` to the tangent point at the root. ``F_s`` is convex near the root
+(``F_s'' = h + h'' - F_s``, the radius of curvature there), so Newton's method started on the
+circumscribed circle's tangent ``b_c +- asin(r / d)`` overshoots once by a fraction of the error and
+then converges monotonically and quadratically; :data:`NEWTON_ITERATIONS` steps reach machine
+precision for every shape of the catalog anywhere on the table (checked by the tests). The
+iterates are kept between the centre's bearing and the start, where the root lies; even so a body
+that almost touches the camera's plane (``x - c_x < 1.5 r``; on the table it is ``> 15 r``) may
+converge to a wrong tangent.
+
+Sensor model
+------------
+A reading adds independent Gaussian noise ``sigma`` to the two endpoints, ``z1 = u_low + e1``,
+``z2 = u_high + e2``, sorts the pair and clips it to the screen ``[-w, w]``: a clipped endpoint
+reads exactly ``-w`` or ``w``. The body is *not visible* when it is not wholly in front of the
+camera (``x - c_x <= r``, ``r`` its circumscribed radius) or when both noisy endpoints fall on the
+same side off the screen (both ``< -w`` or both ``> w``); then ``u_min = u_max = NaN``.
+
+Likelihood (Eq. (9), ``w_i = P(o_t | s_i)``)
+--------------------------------------------
+Per endpoint with true value ``mu`` let ``g(v; mu)`` be the density ``N(v; mu, sigma^2)`` for an
+interior value ``-w < v < w``, the probability mass ``Phi((-w - mu) / sigma)`` for ``v = -w`` and
+``Phi((mu - w) / sigma)`` for ``v = w`` (the mass the clip piles up on the screen edge). The reading
+``(a, b)``, ``a <= b``, has the mixed density (density in each interior coordinate, mass in each
+clipped one) summed over both assignments of the noisy endpoints to the sorted pair,
+
+    p(a, b) = g(a; u_low) g(b; u_high) + g(a; u_high) g(b; u_low),
+
+and "not visible" has the probability ``Phi((-w - u_low)/sigma) Phi((-w - u_high)/sigma) +
+Phi((u_low - w)/sigma) Phi((u_high - w)/sigma)`` for a body in front, and 1 for a body that is not.
+Everything is computed in log space (``scipy.special.log_ndtr``, ``numpy.logaddexp``).
+
+An outlier model keeps every weight finite: the reported likelihood is
+
+    log((1 - floor) p + floor q),
+
+where ``q`` is the reading distribution of two endpoints drawn independently and uniformly over
+``[-2w, 2w]`` (the screen and one screen width on each side) and passed through the same sort, clip
+and visibility map: uniform density ``1 / (8 w^2)`` over the screen's ordered pairs, ``1 / (8 w)``
+for a reading with one clipped end, ``1/8`` for both ends clipped and ``1/8`` for "not visible".
+``q`` is a proper distribution, so the mixture still integrates to 1, and
+``log(floor q)`` bounds the log-likelihood below for every reading type.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import log_ndtr
+
+from planar_batting_ros.core.config import CameraConfig
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.errors import PlanarBattingError
+
+NEWTON_ITERATIONS = 3
+DEFAULT_FLOOR = 1e-3
+BLOCK_SIZE = 4096
+_LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+@dataclass
+class CameraReading:
+    """Noisy readings of N bodies (arrays) or of one body (scalars).
+
+    Attributes
+    ----------
+    visible : (N,) bool ndarray or bool
+    u_min, u_max : (N,) ndarrays or floats, sorted endpoints in ``[-w, w]`` [screen units];
+        exactly ``+-w`` where clipped, NaN where not visible.
+    """
+
+    visible: np.ndarray | bool
+    u_min: np.ndarray | float
+    u_max: np.ndarray | float
+
+
+def _pose_arrays(bodies):
+    if isinstance(bodies, BodyState):
+        return bodies.position, bodies.angle, bodies.shape
+    position, angle, shape = bodies
+    return (np.atleast_2d(np.asarray(position, dtype=float)),
+            np.atleast_1d(np.asarray(angle, dtype=float)),
+            np.atleast_1d(np.asarray(shape, dtype=np.intp)))
+
+
+def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
+            iterations: int = NEWTON_ITERATIONS, block_size: int = BLOCK_SIZE):
+    """Exact screen images of N convex bodies: the screen coordinates of their tangent rays.
+
+    Newton's method runs in ``delta = b - b_c``, the bearing relative to the centre of mass's
+    ``b_c``: ``F_s = -s rho sin(delta) + h``, ``F_s' = -s rho cos(delta) + h'`` (``rho = |x - c|``),
+    started at ``sin(delta) = s r / rho`` without trigonometry. The last evaluation reads ``u``
+    off the support point ``x + s (h n(b) - h' d(b))`` itself, which lies on the tangent ray up to
+    a second-order error, instead of taking one more step and ``tan``.
+
+    Parameters
+    ----------
+    shapes : the catalog the shape ids refer to
+    bodies : a :class:`BodyState`, or a tuple ``(position (N, 2) [m], angle (N,) [rad],
+        shape (N,) ids)``
+    camera : the camera
+    iterations : Newton steps per tangent (each one support evaluation, plus one to read out)
+
+    Returns
+    -------
+    u_low, u_high : (N,) ndarrays, lower and upper image endpoints [screen units]; NaN where the
+        body is not in front
+    in_front : (N,) bool ndarray, the whole body is in front of the camera (``x - c_x > r``)
+    """
+    position, angle, shape = _pose_arrays(bodies)
+    u_low, u_high = np.empty(len(angle)), np.empty(len(angle))
+    in_front = np.empty(len(angle), dtype=bool)
+    # Blocks keep the temporaries small enough to be recycled by the allocator rather than
+    # mapped afresh (and page-faulted) on every call: about 3x faster for large N.
+    for start in range(0, len(angle), block_size):
+        block = slice(start, start + block_size)
+        u_low[block], u_high[block], in_front[block] = _project_block(
+            shapes, position[block], angle[block], shape[block], camera, iterations)
+    return u_low, u_high, in_front
+
+
+def _project_block(shapes, position, angle, shape, camera, iterations):
+    rx = position[:, 0] - camera.center[0]
+    ry = position[:, 1] - camera.center[1]
+    radius = shapes.radius[shape]
+    in_front = rx > radius
+    # A body not in front is replaced by a stand-in that is, so that Newton's method stays
+    # well posed for every body; its result is discarded below.
+    rx = np.where(in_front, rx, 2.0 * radius + 1.0)
+    rho = np.hypot(rx, ry)
+    ratio = radius / rho
+    sign = np.array([[1.0], [-1.0]])  # row 0: upper tangent, row 1: lower tangent
+    # Body-frame direction of the tangent's outward normal, less delta.
+    base = np.arctan2(ry, rx) + sign * (0.5 * math.pi) - angle  # (2, N)
+    sin_d = sign * ratio  # the circumscribed circle's tangents: delta = +-asin(r / rho)
+    cos_d = np.sqrt(1.0 - ratio * ratio)
+    delta = sign * np.arcsin(ratio)
+    # The root lies between the centre's bearing (F = h > 0) and the start (F <= 0); Newton's
+    # iterates are kept in that bracket, which matters only for a body close to the camera.
+    bracket_low, bracket_high = np.minimum(delta, 0.0), np.maximum(delta, 0.0)
+    shape2 = np.broadcast_to(shape, base.shape)
+    s_rho = sign * rho
+    for _ in range(iterations):
+        h, dh, _ = shapes.support(shape2, base + delta, order=1)
+        delta -= (h - s_rho * sin_d) / (dh - s_rho * cos_d)
+        np.clip(delta, bracket_low, bracket_high, out=delta)
+        sin_d, cos_d = np.sin(delta), np.cos(delta)
+    h, dh, _ = shapes.support(shape2, base + delta, order=1)
+    # The support point relative to the camera, in the frame (e_c, e_c_perp) of the centre's
+    # bearing, and then u = f tan(b_c + beta) with tan(beta) = across / along.
+    along = rho - sign * (h * sin_d + dh * cos_d)
+    across = sign * (h * cos_d - dh * sin_d)
+    u = camera.focal_length * (ry * along + rx * across) / (rx * along - ry * across)
+    u[:, ~in_front] = np.nan
+    return u[1], u[0], in_front
+
+
+def observe(u_low, u_high, in_front, camera: CameraConfig,
+            rng: np.random.Generator) -> CameraReading:
+    """Noisy, sorted, clipped camera readings of bodies with the given true images.
+
+    Parameters
+    ----------
+    u_low, u_high : (N,) ndarrays or floats, true image endpoints (from :func:`project`)
+    in_front : (N,) bool ndarray or bool
+    camera : its ``noise_stddev`` and ``screen_half_width`` are used
+    rng : the source of the endpoint noise
+
+    Returns
+    -------
+    A :class:`CameraReading` of the same shape as the inputs (scalars for scalar inputs).
+    """
+    u_low, u_high, in_front = np.broadcast_arrays(
+        np.asarray(u_low, dtype=float), np.asarray(u_high, dtype=float), np.asarray(in_front))
+    noisy = np.stack([u_low, u_high]) + camera.noise_stddev * rng.standard_normal(
+        (2,) + u_low.shape)
+    low, high = noisy.min(axis=0), noisy.max(axis=0)
+    w = camera.screen_half_width
+    visible = in_front.astype(bool) & (high >= -w) & (low <= w)
+    u_min = np.where(visible, np.clip(low, -w, w), np.nan)
+    u_max = np.where(visible, np.clip(high, -w, w), np.nan)
+    if u_low.ndim == 0:
+        return CameraReading(bool(visible), float(u_min), float(u_max))
+    return CameraReading(visible, u_min, u_max)
+
+
+def _log_endpoint(value: float, mu: np.ndarray, camera: CameraConfig) -> np.ndarray:
+    """log g(value; mu): a Gaussian log density inside the screen, a log tail mass at an edge."""
+    sigma, w = camera.noise_stddev, camera.screen_half_width
+    if value <= -w:
+        return log_ndtr((-w - mu) / sigma)
+    if value >= w:
+        return log_ndtr((mu - w) / sigma)
+    z = (value - mu) / sigma
+    return -0.5 * z * z - (_LOG_SQRT_2PI + math.log(sigma))
+
+
+def outlier_log_density(reading_visible: bool, u_min: float, u_max: float,
+                        camera: CameraConfig) -> float:
+    """log q of one reading under the outlier model (see the module docstring)."""
+    if not reading_visible:
+        return math.log(1.0 / 8.0)
+    w = camera.screen_half_width
+    clipped = int(u_min <= -w) + int(u_max >= w)
+    return math.log(1.0 / 8.0) - (2 - clipped) * math.log(w)
+
+
+def log_likelihood(reading: CameraReading, u_low, u_high, in_front, camera: CameraConfig,
+                   floor: float = DEFAULT_FLOOR) -> np.ndarray:
+    """log p(reading | each hypothesis' true image), with the outlier floor (Eq. (9)).
+
+    Parameters
+    ----------
+    reading : ONE reading (scalar fields), e.g. from :func:`observe`
+    u_low, u_high : (N,) ndarrays, the hypotheses' true image endpoints (from :func:`project`;
+        ignored where ``in_front`` is false, may be NaN there)
+    in_front : (N,) bool ndarray
+    camera : needs ``noise_stddev > 0``
+    floor : weight in [0, 1) of the outlier distribution ``q``
+
+    Returns
+    -------
+    (N,) ndarray, ``log((1 - floor) p + floor q)``: log densities in screen units for the
+    interior endpoints, log masses for clipped endpoints and for "not visible"; never NaN, and
+    ``>= log(floor q)`` when ``floor > 0``.
+    """
+    if not camera.noise_stddev > 0:
+        raise PlanarBattingError("the camera likelihood needs camera.noise_stddev > 0")
+    if not 0.0 <= floor < 1.0:
+        raise PlanarBattingError(f"floor must be in [0, 1), got {floor!r}")
+    in_front = np.asarray(in_front, dtype=bool)
+    lo = np.where(in_front, u_low, 0.0)
+    hi = np.where(in_front, u_high, 0.0)
+    visible = bool(np.asarray(reading.visible))
+    a, b = float(reading.u_min), float(reading.u_max)
+    if visible:
+        log_p = np.logaddexp(_log_endpoint(a, lo, camera) + _log_endpoint(b, hi, camera),
+                             _log_endpoint(a, hi, camera) + _log_endpoint(b, lo, camera))
+        log_p = np.where(in_front, log_p, -np.inf)
+    else:
+        sigma, w = camera.noise_stddev, camera.screen_half_width
+        below = log_ndtr((-w - lo) / sigma) + log_ndtr((-w - hi) / sigma)
+        above = log_ndtr((lo - w) / sigma) + log_ndtr((hi - w) / sigma)
+        log_p = np.where(in_front, np.logaddexp(below, above), 0.0)
+    if floor == 0.0:
+        return log_p
+    log_q = outlier_log_density(visible, a, b, camera)
+    return np.logaddexp(math.log1p(-floor) + log_p, math.log(floor) + log_q)
