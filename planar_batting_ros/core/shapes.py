@@ -16,7 +16,8 @@ and its derivatives. For a smooth convex outline the support point is
 
 and h + h'' is the radius of curvature there. We tabulate h and h' on a fine grid of angles (from
 the exact support vertices of the dense polygon) once, and evaluate them for N bodies at once by
-cubic Hermite interpolation: a few gathers per call, whatever the shape.
+cubic Hermite interpolation: a few gathers per call, whatever the shape. The derivatives
+returned are the cubic's own, so h' is exactly the slope of the interpolated h.
 """
 
 from __future__ import annotations
@@ -170,11 +171,12 @@ class ShapeCatalog:
         h = h0 + f * (d0s + f * (c2 + f * c3))
         if order == 0:
             return h, None, None
-        dh = d0 + f * (d1 - d0)
+        # The derivatives are those of the same cubic, so that h' is exactly the slope of h
+        # (Newton's method and root finding on gaps built from h need that consistency).
+        dh = (d0s + f * (2.0 * c2 + 3.0 * f * c3)) * (1.0 / self._step)
         if order == 1:
             return h, dh, None
-        dd0 = self._ddh_flat.take(flat)
-        ddh = dd0 + f * (self._ddh_flat.take(flat + 1) - dd0)
+        ddh = (2.0 * c2 + 6.0 * f * c3) * (1.0 / (self._step * self._step))
         return h, dh, ddh
 
     def support_point(self, shape: np.ndarray, angle: np.ndarray, with_value: bool = False):
