@@ -1,0 +1,382 @@
+r"""A particle filter over the object's shape and pose (paper §IV, DESIGN §5).
+
+Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
+:class:`~planar_batting_ros.core.state.BodyState`. One camera reading at a time,
+:meth:`ParticleFilter.update`:
+
+1. *Physical update* (Eq. (8)): the world's own :class:`Simulator` moves every particle with the
+   bat's measured motion between the last stamp and this one (flight, wall and bat impacts), in
+   steps of at most ``max_prediction_step``. The impact noise of Eq. (6) is the process noise:
+   between impacts flight is deterministic.
+2. *Weighting* (Eq. (9)): the log-likelihood of the two noisy endpoints of the reading, with
+   "not visible" and clipped endpoints modelled exactly and a small outlier floor
+   (:func:`planar_batting_ros.core.camera.log_likelihood`), added to log weights.
+3. *Summaries*: the best particle (highest weight *before* resampling), the weighted mean and the
+   2x2 position covariance, the entropy of Eq. (11) corrected (DESIGN §3),
+
+       H = 1 + log(2 pi) + 0.5 log det(Sigma + epsilon I),
+
+   the shape posterior and the effective sample size.
+4. *Resampling* (systematic by default) when the effective sample size falls below
+   ``resample_threshold * N``, then:
+
+   - *roughening*: Gaussian jitter scaled to the set's spread, ``roughening * spread * N^(-1/6)``
+     per coordinate, with a floor per coordinate: flight is deterministic, so without it the set
+     collapses onto copies of a few particles and the entropy "converges" for the wrong reason;
+   - *shape switching*: each particle takes a random shape with ``shape_switch_probability``, so
+     the shape posterior never locks on a wrong shape for good;
+   - *recovery* (augmented MCL): short- and long-term averages of the mean likelihood,
+     ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
+     explains the readings: after a drain and re-serve, or a kidnap), a fraction
+     ``1 - w_fast / (recovery_ratio w_slow)`` (at most ``max_injection``) of the set is
+     replaced by fresh particles drawn *consistent with the current reading*: on the ray of the silhouette's centre, at any
+     range on the table, any shape, angle and a bounded velocity. The same draw seeds the first
+     frames, where a uniform prior has no particle near the truth.
+
+Bad data: a reading that is NaN, infinite, out of the screen's range or inverted is rejected and
+counted (the particles are only predicted); a stamp not after the last one is dropped and
+counted; a gap of any length is bridged by prediction; a missing frame is just a longer gap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.camera import CameraReading
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resampling import (
+    SCHEMES,
+    effective_sample_size,
+    log_mean_exp,
+    normalized_weights,
+)
+from planar_batting_ros.core.sampling import draw_clear, sample_free_space
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.errors import ConfigError
+
+# Regularises Sigma in Eq. (11) so a collapsed set gives a finite entropy [m^2].
+ENTROPY_EPSILON = 1e-6
+
+
+def _require(ok: bool, key: str, allowed: str, value) -> None:
+    if not ok:
+        raise ConfigError(f"{key} must be {allowed}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """The filter's parameters; defaults here, mirrored by ``config/estimator.yaml``."""
+
+    particle_count: int = 2000
+    # Eq. (6) sigma used as process noise at impacts [N s]; the world's by default.
+    process_noise_stddev: float = 1e-4
+    # Endpoint noise assumed by the likelihood [screen units]; the camera's by default.
+    measurement_noise_stddev: float = 0.1
+    likelihood_floor: float = 1e-3
+    resample_threshold: float = 0.5  # resample when ESS < threshold * N
+    resampling: str = "systematic"
+    roughening: float = 0.2
+    # Per-coordinate floors of the roughening jitter: x, y [m], phi [rad], vx, vy [m/s], omega.
+    roughening_floor: tuple[float, ...] = (1e-3, 1e-3, 5e-3, 2e-3, 2e-3, 1e-2)
+    shape_switch_probability: float = 0.002
+    recovery_slow_rate: float = 0.01  # alpha_slow of augmented MCL, per update
+    recovery_fast_rate: float = 0.1  # alpha_fast
+    # Inject only once w_fast < recovery_ratio * w_slow: single readings are noisy, and plain
+    # augmented MCL (ratio 1) would inject after every unlucky frame.
+    recovery_ratio: float = 0.5
+    max_injection: float = 0.3  # largest fraction of the set replaced in one update
+    initial_injection: float = 0.5  # fraction drawn from the reading in the first frames
+    initial_frames: int = 10
+    prior_speed: float = 1.0  # velocity components of fresh particles in [-s, s] [m/s]
+    prior_spin: float = 2.0  # spins of fresh particles in [-w, w] [rad/s]
+    max_prediction_step: float = 0.02  # [s]
+    random_seed: int = -1  # -1: from entropy
+
+    def validate(self) -> EstimatorConfig:
+        _require(isinstance(self.particle_count, int) and 10 <= self.particle_count <= 1_000_000,
+                 "particle_count", "an integer in [10, 1000000]", self.particle_count)
+        _require(self.process_noise_stddev >= 0, "process_noise_stddev", ">= 0 [N s]",
+                 self.process_noise_stddev)
+        _require(self.measurement_noise_stddev > 0, "measurement_noise_stddev",
+                 "> 0 [screen units]", self.measurement_noise_stddev)
+        _require(0 <= self.likelihood_floor < 1, "likelihood_floor", "in [0, 1)",
+                 self.likelihood_floor)
+        _require(0 < self.resample_threshold <= 1, "resample_threshold", "in (0, 1]",
+                 self.resample_threshold)
+        _require(self.resampling in SCHEMES, "resampling", f"one of {sorted(SCHEMES)}",
+                 self.resampling)
+        _require(self.roughening >= 0, "roughening", ">= 0", self.roughening)
+        _require(len(self.roughening_floor) == 6 and min(self.roughening_floor) >= 0,
+                 "roughening_floor", "six values >= 0", self.roughening_floor)
+        _require(0 <= self.shape_switch_probability <= 1, "shape_switch_probability",
+                 "in [0, 1]", self.shape_switch_probability)
+        for key in ("recovery_slow_rate", "recovery_fast_rate"):
+            _require(0 < getattr(self, key) <= 1, key, "in (0, 1]", getattr(self, key))
+        _require(self.recovery_slow_rate < self.recovery_fast_rate, "recovery_slow_rate",
+                 "below recovery_fast_rate", self.recovery_slow_rate)
+        _require(0 < self.recovery_ratio <= 1, "recovery_ratio", "in (0, 1]",
+                 self.recovery_ratio)
+        for key in ("max_injection", "initial_injection"):
+            _require(0 <= getattr(self, key) <= 1, key, "in [0, 1]", getattr(self, key))
+        _require(self.initial_frames >= 0, "initial_frames", ">= 0", self.initial_frames)
+        _require(self.prior_speed >= 0, "prior_speed", ">= 0 [m/s]", self.prior_speed)
+        _require(self.prior_spin >= 0, "prior_spin", ">= 0 [rad/s]", self.prior_spin)
+        _require(0 < self.max_prediction_step <= 0.1, "max_prediction_step", "in (0, 0.1] [s]",
+                 self.max_prediction_step)
+        _require(self.random_seed >= -1, "random_seed", "-1 (from entropy) or a seed >= 0",
+                 self.random_seed)
+        return self
+
+
+def gaussian_entropy(covariance: np.ndarray) -> float:
+    """Eq. (11) corrected: entropy of a 2-D Gaussian, ``1 + log 2 pi + log det(S) / 2`` [nat]."""
+    regularised = covariance + ENTROPY_EPSILON * np.eye(2)
+    return float(1.0 + math.log(2.0 * math.pi) + 0.5 * math.log(np.linalg.det(regularised)))
+
+
+@dataclass
+class Belief:
+    """What one update yields (the Belief message's content, ROS-free)."""
+
+    stamp: float
+    best: BodyState  # one body: the highest weight before resampling
+    mean: np.ndarray  # (7,) weighted mean (x, y, phi, vx, vy, omega, most probable shape)
+    position_covariance: np.ndarray  # (2, 2) [m^2]
+    entropy: float  # Eq. (11) corrected [nat]
+    shape_probability: np.ndarray  # (S,)
+    effective_sample_size: float  # before resampling [particles]
+    particle_count: int
+    rejected_count: int  # readings rejected so far
+    dropped_count: int  # out-of-order stamps dropped so far
+    injected: int = 0  # particles drawn fresh in this update
+    resampled: bool = False
+    measured: bool = True  # False when this update only predicted
+
+
+@dataclass
+class _Recovery:
+    slow: float = 0.0
+    fast: float = 0.0
+    frames: int = 0
+    initialised: bool = field(default=False)
+
+
+class ParticleFilter:
+    """Shape and pose tracking of the batted object, one camera reading at a time."""
+
+    def __init__(self, config: EstimatorConfig, world: WorldConfig, simulator: Simulator,
+                 rng: np.random.Generator):
+        self.config = config.validate()
+        self.world = world
+        self.simulator = simulator
+        self.shapes = simulator.shapes
+        self.rng = rng
+        self.camera = _camera_with_noise(world, config.measurement_noise_stddev)
+        self._resample = SCHEMES[config.resampling]
+        self.particles: BodyState | None = None
+        self.log_weights = np.zeros(0)
+        self.time: float | None = None
+        self.rejected_count = 0
+        self.dropped_count = 0
+        self._recovery = _Recovery()
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    def initialize(self, stamp: float, bat_angle: float) -> None:
+        """Particles uniform over the table's free space, all shapes, bounded velocities."""
+        n = self.config.particle_count
+        self.particles = sample_free_space(self.simulator, n, bat_angle, self.rng,
+                                           self.config.prior_speed, self.config.prior_spin)
+        self.log_weights = np.full(n, -math.log(n))
+        self.time = stamp
+        self._recovery = _Recovery()
+
+    @property
+    def weights(self) -> np.ndarray:
+        return normalized_weights(self.log_weights)
+
+    # -- one update -------------------------------------------------------------------------
+
+    def update(self, reading: CameraReading | None, stamp: float, track: JointTrack
+               ) -> Belief | None:
+        """Fold in one camera reading taken at ``stamp`` [s]; ``None`` reading: predict only.
+
+        Returns the belief after the update, or ``None`` when the stamp was dropped (not after
+        the previous one).
+        """
+        if self.particles is None:
+            self.initialize(stamp, track.state_at(stamp)[0])
+        elif not np.isfinite(stamp) or stamp <= self.time:
+            self.dropped_count += 1
+            return None
+        self._predict(stamp, track)
+        valid = reading is not None and self._valid(reading)
+        if reading is not None and not valid:
+            self.rejected_count += 1
+        if not valid:
+            return self._summarise(stamp, measured=False)
+        log_likelihood = self._log_likelihood(reading)
+        prior = self.log_weights - self.log_weights.max()
+        prior -= math.log(np.exp(prior).sum())
+        injected = self._track_recovery(log_mean_exp(prior + log_likelihood) + math.log(len(prior)))
+        self.log_weights = prior + log_likelihood
+        self.log_weights -= self.log_weights.max()
+        belief = self._summarise(stamp)
+        weights = self.weights
+        if injected or belief.effective_sample_size < self.config.resample_threshold * len(
+                weights):
+            self._resample_set(weights, injected, reading, track.state_at(stamp)[0])
+            belief.resampled, belief.injected = True, injected
+        return belief
+
+    def _predict(self, stamp: float, track: JointTrack) -> None:
+        start = self.time
+        if stamp <= start:
+            return
+        steps = max(1, math.ceil((stamp - start) / self.config.max_prediction_step - 1e-9))
+        edges = np.linspace(start, stamp, steps + 1)
+        for t0, t1 in zip(edges[:-1], edges[1:]):
+            self.simulator.step(self.particles, track.motion(t0, t1), self.rng,
+                                self.config.process_noise_stddev)
+        self.time = stamp
+
+    def _valid(self, reading: CameraReading) -> bool:
+        w = self.camera.screen_half_width
+        if not bool(reading.visible):
+            return True
+        a, b = float(reading.u_min), float(reading.u_max)
+        return bool(np.isfinite(a) and np.isfinite(b) and -w <= a <= b <= w)
+
+    def _log_likelihood(self, reading: CameraReading) -> np.ndarray:
+        u_low, u_high, in_front = camera_model.project(self.shapes, self.particles, self.camera)
+        return camera_model.log_likelihood(reading, u_low, u_high, in_front, self.camera,
+                                           self.config.likelihood_floor)
+
+    # -- summaries --------------------------------------------------------------------------
+
+    def _summarise(self, stamp: float, measured: bool = True) -> Belief:
+        weights = self.weights
+        p = self.particles
+        best = int(np.argmax(weights))
+        position_mean = weights @ p.position
+        centred = p.position - position_mean
+        covariance = (centred * weights[:, None]).T @ centred
+        phi_mean = math.atan2(weights @ np.sin(p.angle), weights @ np.cos(p.angle))
+        shape_probability = np.bincount(p.shape, weights=weights, minlength=len(self.shapes))
+        mean = np.concatenate([position_mean, [phi_mean], weights @ p.velocity,
+                               [weights @ p.angular_velocity], [np.argmax(shape_probability)]])
+        return Belief(stamp, p.take([best]), mean, covariance, gaussian_entropy(covariance),
+                      shape_probability, effective_sample_size(weights), len(weights),
+                      self.rejected_count, self.dropped_count, measured=measured)
+
+    # -- resampling, roughening, recovery ---------------------------------------------------
+
+    def _track_recovery(self, log_mean_likelihood: float) -> int:
+        """Update the likelihood averages with the set's weighted mean likelihood of the reading
+        (its log); return how many particles to draw fresh."""
+        cfg, rec = self.config, self._recovery
+        mean_likelihood = math.exp(log_mean_likelihood)
+        rec.frames += 1
+        if not rec.initialised:
+            rec.slow = rec.fast = mean_likelihood
+            rec.initialised = True
+        rec.slow += cfg.recovery_slow_rate * (mean_likelihood - rec.slow)
+        rec.fast += cfg.recovery_fast_rate * (mean_likelihood - rec.fast)
+        fraction = 0.0
+        if rec.slow > 0:
+            fraction = min(cfg.max_injection,
+                           max(0.0, 1.0 - rec.fast / (cfg.recovery_ratio * rec.slow)))
+        if rec.frames <= cfg.initial_frames:
+            fraction = max(fraction, cfg.initial_injection)
+        return int(round(fraction * cfg.particle_count))
+
+    def _resample_set(self, weights, injected: int, reading: CameraReading,
+                      bat_angle: float) -> None:
+        n = len(weights)
+        kept = self.particles.take(self._resample(weights, n - injected, self.rng))
+        self._roughen(kept)
+        self._switch_shapes(kept)
+        if injected:
+            fresh = self.draw_from_reading(reading, injected, bat_angle)
+            kept = BodyState(*(np.concatenate([getattr(kept, f), getattr(fresh, f)])
+                               for f in ("position", "angle", "velocity", "angular_velocity",
+                                         "shape")))
+        self.particles = kept
+        self.log_weights = np.full(n, -math.log(n))
+
+    def _roughen(self, particles: BodyState) -> None:
+        n = len(particles)
+        if n < 2 or self.config.roughening == 0:
+            return
+        scale = self.config.roughening * n ** (-1.0 / 6.0)
+        floor = np.asarray(self.config.roughening_floor)
+        matrix = particles.as_matrix()[:, :6]
+        spread = matrix.std(axis=0)
+        spread[2] = np.std(np.angle(np.exp(1j * (particles.angle - particles.angle[0]))))
+        sigma = np.maximum(scale * spread, floor)
+        jitter = self.rng.standard_normal((n, 6)) * sigma
+        particles.position += jitter[:, 0:2]
+        particles.angle += jitter[:, 2]
+        particles.velocity += jitter[:, 3:5]
+        particles.angular_velocity += jitter[:, 5]
+
+    def _switch_shapes(self, particles: BodyState) -> None:
+        switch = self.rng.random(len(particles)) < self.config.shape_switch_probability
+        if switch.any():
+            particles.shape[switch] = self.rng.integers(0, len(self.shapes), int(switch.sum()))
+
+    def draw_from_reading(self, reading: CameraReading, count: int, bat_angle: float
+                          ) -> BodyState:
+        """Fresh particles consistent with a reading: on the ray of its silhouette's centre.
+
+        The bearing is the reading's centre plus its noise; the range is uniform over the
+        stretch of that ray inside the table (the width fixes the range only poorly, with
+        sigma on each endpoint); shape, angle and velocity come from the prior. A reading that
+        shows nothing (not visible) gives draws from the whole free space.
+        """
+        cfg, cam = self.config, self.camera
+        if not bool(reading.visible):
+            return sample_free_space(self.simulator, count, bat_angle, self.rng,
+                                     cfg.prior_speed, cfg.prior_spin)
+        centre = 0.5 * (float(reading.u_min) + float(reading.u_max))
+        spread = cam.noise_stddev / math.sqrt(2.0)
+        x_lo = min(p[0] for w in self.world.walls for p in (w.start, w.end))
+        x_hi = max(p[0] for w in self.world.walls for p in (w.start, w.end))
+        shapes = len(self.shapes)
+
+        def draw(n: int) -> BodyState:
+            u = centre + spread * self.rng.standard_normal(n)
+            x = self.rng.uniform(x_lo, x_hi, n)
+            y = cam.center[1] + (x - cam.center[0]) * u / cam.focal_length
+            return BodyState.from_arrays(
+                x, y, self.rng.uniform(-math.pi, math.pi, n),
+                self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
+                self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
+                self.rng.uniform(-cfg.prior_spin, cfg.prior_spin, n),
+                self.rng.integers(0, shapes, n))
+
+        def draw_on_table(n: int) -> BodyState:
+            state = draw(n)
+            for _ in range(20):
+                outside = np.flatnonzero((state.position[:, 1] < self.world.drain_height)
+                                         | (state.position[:, 1] > _ceiling(self.world)))
+                if not len(outside):
+                    break
+                state.put(outside, draw(len(outside)))
+            return state
+
+        return draw_clear(self.simulator, count, bat_angle, draw_on_table)
+
+
+def _ceiling(world: WorldConfig) -> float:
+    return max(p[1] for w in world.walls for p in (w.start, w.end))
+
+
+def _camera_with_noise(world: WorldConfig, stddev: float):
+    return replace(world.camera, noise_stddev=stddev)

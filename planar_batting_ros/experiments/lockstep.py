@@ -1,0 +1,79 @@
+"""The rig, camera and estimator stepped together on one sim clock, without ROS.
+
+This is the headless twin of the node graph (world_sim -> camera -> estimator, with the bat's
+joint states fed to the estimator): the same core objects, called in the same order, so figures
+measured here hold for the graph. Joint states reach the estimator at the physics rate, camera
+readings at the camera rate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.estimator import Belief, EstimatorConfig, ParticleFilter
+from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.rig import SimulatedRig, WorldEvent
+
+
+def sinusoid(amplitude: float, frequency: float):
+    """The open-loop bat of Eq. (10): theta = A sin(omega t), as (theta, rate) setpoints."""
+    def command(t: float) -> tuple[float, float]:
+        return amplitude * math.sin(frequency * t), amplitude * frequency * math.cos(frequency * t)
+    return command
+
+
+@dataclass
+class Frame:
+    """One camera frame: the truth (None when no object is on the table) and the belief."""
+
+    time: float
+    truth: np.ndarray | None  # (7,) x, y, phi, vx, vy, omega, shape
+    belief: Belief
+
+
+@dataclass
+class Run:
+    frames: list[Frame] = field(default_factory=list)
+    events: list[WorldEvent] = field(default_factory=list)
+
+
+def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
+                 command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
+                 on_frame=None) -> Run:
+    """Simulate ``duration`` seconds; every camera frame updates the filter.
+
+    ``seed`` fixes the world (serves, impact noise), the camera noise and the filter's draws
+    through independent streams. ``on_frame(frame, filter)``, if given, sees each frame.
+    """
+    world_seed, camera_seed, filter_seed = np.random.SeedSequence(seed).spawn(3)
+    rig = SimulatedRig(world, seed=world_seed, physics_period=physics_period)
+    camera_rng = np.random.default_rng(camera_seed)
+    pf = ParticleFilter(estimator, world, rig.simulator, np.random.default_rng(filter_seed))
+    track = JointTrack()
+    per_frame = max(1, round(1.0 / (world.camera.rate * physics_period)))
+    run = Run()
+    steps = round(duration / physics_period)
+    for k in range(steps):
+        run.events.extend(rig.step(*command(rig.time)))
+        track.add(rig.time, rig.joint.theta, rig.joint.rate)
+        if (k + 1) % per_frame:
+            continue
+        truth = None
+        if rig.in_play:
+            truth = rig.object.as_matrix()[0]
+            u_low, u_high, in_front = camera_model.project(rig.shapes, rig.object, world.camera)
+            reading = camera_model.observe(u_low[0], u_high[0], in_front[0], world.camera,
+                                           camera_rng)
+        else:
+            reading = camera_model.CameraReading(False, math.nan, math.nan)
+        belief = pf.update(reading, rig.time, track)
+        frame = Frame(rig.time, truth, belief)
+        run.frames.append(frame)
+        if on_frame is not None:
+            on_frame(frame, pf)
+    return run

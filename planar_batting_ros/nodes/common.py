@@ -1,0 +1,103 @@
+"""What every node shares: parameter declaration with descriptors, QoS, config lookup, main.
+
+QoS per kind of topic (written down once, here):
+
+- ``SENSOR_QOS`` for streams (joint states, object state, camera segments, particles, beliefs):
+  reliable, volatile, keep last 100. On one host reliability costs little, and the estimator
+  should see every camera frame the graph produced; a subscriber that falls behind by 100
+  messages loses the oldest, which the filter treats as missing frames.
+- ``EVENT_QOS`` for discrete records (world events, bat plans, commands): reliable, keep last
+  1000, so bursts of impacts are not dropped.
+- ``CLOCK_QOS`` for /clock: reliable, keep last 10 (rclpy's time source subscribes compatibly).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from planar_batting_ros.errors import ConfigError, PlanarBattingError
+
+SENSOR_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                        reliability=ReliabilityPolicy.RELIABLE)
+EVENT_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE)
+CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE)
+
+PACKAGE = "planar_batting_ros"
+
+
+def default_config_path(name: str) -> str:
+    """``share/planar_batting_ros/config/<name>`` of the installed package, else the source's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory(PACKAGE)) / "config" / name
+        if installed.is_file():
+            return str(installed)
+    except (ImportError, LookupError, ValueError):
+        pass
+    return str(Path(__file__).resolve().parents[2] / "config" / name)
+
+
+def declare(node, name: str, default, description: str, *, low=None, high=None,
+            read_only: bool = False):
+    """Declare one parameter with a descriptor (description with units, range) and return it.
+
+    A value outside the range, or of the wrong type, raises :class:`ConfigError` naming the
+    parameter and what is allowed.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if low is not None and isinstance(default, float):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                              to_value=float(high), step=0.0)]
+    elif low is not None and isinstance(default, int) and not isinstance(default, bool):
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=1)]
+    allowed = f"in [{low}, {high}]" if low is not None else f"a {type(default).__name__}"
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except (InvalidParameterValueException, TypeError, ValueError) as error:
+        raise ConfigError(f"parameter {name!r} must be {allowed} ({description})") from error
+    if type(value) is not type(default):
+        raise ConfigError(f"parameter {name!r} must be {allowed}, got {value!r}")
+    if low is not None and not low <= value <= high:
+        raise ConfigError(f"parameter {name!r} must be {allowed}, got {value!r}")
+    return value
+
+
+def seeded_sequence(seed: int):
+    """The node's random source: ``-1`` draws the seed from entropy, else reproducible."""
+    import numpy as np
+    return np.random.SeedSequence(None if seed == -1 else seed)
+
+
+def run(node_class, args=None) -> None:
+    """Spin ``node_class()`` until Ctrl-C or an external shutdown; exit quietly.
+
+    A :class:`PlanarBattingError` at start-up (a bad parameter, an unreadable config file)
+    prints one line naming the node and the culprit and exits with status 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except PlanarBattingError as error:
+        name = getattr(node_class, "NODE_NAME", node_class.__name__)
+        print(f"{name}: error: {error}", file=sys.stderr)
+        sys.exit(2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if hasattr(node, "close"):
+                node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()

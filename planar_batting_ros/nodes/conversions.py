@@ -1,0 +1,135 @@
+"""Messages <-> core objects. Nothing here computes: it only copies fields."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from planar_batting_msgs.msg import CameraSegment, ObjectState, WorldEvent
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core import rig
+from planar_batting_ros.core.camera import CameraReading
+
+BAT_JOINT = "bat_joint"
+WORLD_FRAME = "world"
+CAMERA_FRAME = "camera"
+
+EVENT_KINDS = {rig.IMPACT_BAT: WorldEvent.KIND_IMPACT_BAT,
+               rig.IMPACT_WALL: WorldEvent.KIND_IMPACT_WALL,
+               rig.GOAL_PASS: WorldEvent.KIND_GOAL_PASS,
+               rig.DRAIN: WorldEvent.KIND_DRAIN,
+               rig.SERVE: WorldEvent.KIND_SERVE}
+
+
+def to_time(seconds: float) -> Time:
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def object_state(row, stamp: float, in_play: bool = True) -> ObjectState:
+    """ObjectState from a (7,) row (x, y, phi, vx, vy, omega, shape)."""
+    msg = ObjectState()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.in_play = bool(in_play)
+    msg.shape_id = int(row[6])
+    msg.x, msg.y, msg.phi, msg.vx, msg.vy, msg.omega = (float(v) for v in row[:6])
+    return msg
+
+
+def object_row(msg: ObjectState) -> np.ndarray:
+    return np.array([msg.x, msg.y, msg.phi, msg.vx, msg.vy, msg.omega, msg.shape_id], float)
+
+
+def planar_pose(x: float, y: float, phi: float) -> Pose:
+    """A planar pose as a 3-D Pose: z = 0, yaw = phi."""
+    pose = Pose()
+    pose.position.x, pose.position.y = float(x), float(y)
+    pose.orientation.z, pose.orientation.w = math.sin(phi / 2), math.cos(phi / 2)
+    return pose
+
+
+def pose_stamped(row, stamp: float) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.pose = planar_pose(*row[:3])
+    return msg
+
+
+def pose_array(positions: np.ndarray, angles: np.ndarray, stamp: float) -> PoseArray:
+    msg = PoseArray()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.poses = [planar_pose(x, y, a) for (x, y), a in zip(positions, angles)]
+    return msg
+
+
+def pose_with_covariance(row, covariance: np.ndarray, stamp: float
+                         ) -> PoseWithCovarianceStamped:
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.pose.pose = planar_pose(*row[:3])
+    full = np.zeros((6, 6))
+    full[:2, :2] = covariance
+    msg.pose.covariance = [float(v) for v in full.ravel()]
+    return msg
+
+
+def joint_state(theta: float, rate: float, stamp: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_time(stamp)
+    msg.name = [BAT_JOINT]
+    msg.position = [float(theta)]
+    msg.velocity = [float(rate)]
+    return msg
+
+
+def bat_joint(msg: JointState) -> tuple[float, float] | None:
+    """(position, velocity) of the bat joint in a JointState; None if it is not there.
+
+    A message without names is taken to be about the bat joint alone; a missing velocity is 0.
+    """
+    if msg.name:
+        if BAT_JOINT not in msg.name:
+            return None
+        i = list(msg.name).index(BAT_JOINT)
+    else:
+        i = 0
+    if len(msg.position) <= i:
+        return None
+    velocity = msg.velocity[i] if len(msg.velocity) > i else 0.0
+    return float(msg.position[i]), float(velocity)
+
+
+def camera_segment(reading: CameraReading, stamp: float, noise_stddev: float) -> CameraSegment:
+    msg = CameraSegment()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = CAMERA_FRAME
+    msg.visible = bool(reading.visible)
+    msg.u_min = float(reading.u_min) if msg.visible else math.nan
+    msg.u_max = float(reading.u_max) if msg.visible else math.nan
+    msg.noise_stddev = float(noise_stddev)
+    return msg
+
+
+def camera_reading(msg: CameraSegment) -> CameraReading:
+    return CameraReading(bool(msg.visible), float(msg.u_min), float(msg.u_max))
+
+
+def world_event(event: rig.WorldEvent) -> WorldEvent:
+    msg = WorldEvent()
+    msg.header.stamp = to_time(event.time)
+    msg.header.frame_id = WORLD_FRAME
+    msg.kind = EVENT_KINDS[event.kind]
+    msg.x, msg.y = float(event.x), float(event.y)
+    msg.detail = event.detail
+    return msg

@@ -1,0 +1,160 @@
+"""world_sim: the rig's plant. It is the arm (and the world) on a simulated clock.
+
+Subscribes ``bat/joint_command`` (sensor_msgs/JointState setpoints: position, optional velocity,
+joint ``bat_joint``) and follows the newest one within the joint's position, velocity and
+acceleration limits: whatever it is told, it never exceeds them. Every physics period it
+publishes ``/clock``, ``joint_states``, ``world/object_state`` (our ObjectState, ``in_play`` false
+between a drain and the next serve), ``world/pose`` (geometry_msgs/PoseStamped for RViz and
+Foxglove) and, as they happen, ``world/events``.
+
+Sim time advances at ``real_time_factor`` times wall time (any factor: the node takes as many
+physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Before the first
+step it waits until each topic named in ``wait_for_subscribers`` has a subscriber (or
+``wait_timeout`` passes), so a recorder or an estimator started alongside misses nothing.
+
+On hardware this node is replaced by the arm driver, which honours the same contract on
+``joint_states`` and ``bat/joint_command``; nothing downstream reads ``world/*`` except scoring.
+"""
+
+from __future__ import annotations
+
+import time
+
+from geometry_msgs.msg import PoseStamped
+from planar_batting_msgs.msg import ObjectState, WorldEvent
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.core.rig import SimulatedRig
+from planar_batting_ros.errors import ConfigError
+from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.common import (
+    CLOCK_QOS,
+    EVENT_QOS,
+    SENSOR_QOS,
+    declare,
+    default_config_path,
+    run,
+    seeded_sequence,
+)
+
+WALL_TICK = 0.005  # [s] wall-clock period of the stepping timer
+
+
+class WorldSim(Node):
+    NODE_NAME = "world_sim"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        path = declare(self, "world_config", default_config_path("world.yaml"),
+                       "path of the world YAML (table, bat, goal, camera, serve)", read_only=True)
+        seed = declare(self, "random_seed", 0, "seed of serves and impact noise; -1: entropy",
+                       low=-1, high=2**31 - 1, read_only=True)
+        self.real_time_factor = declare(self, "real_time_factor", 1.0,
+                                        "sim seconds per wall second", low=0.01, high=1000.0)
+        physics_rate = declare(self, "physics_rate", 200.0,
+                               "physics steps and joint_states per sim second [Hz]",
+                               low=50.0, high=2000.0, read_only=True)
+        impact_noise = declare(self, "impact_noise", True,
+                               "apply the Eq. (6) impulse noise (off: strategy A's world)",
+                               read_only=True)
+        self.max_steps_per_tick = declare(self, "max_steps_per_tick", 200,
+                                          "physics steps per wall tick at most", low=1,
+                                          high=100000)
+        self.wait_topics = declare(self, "wait_for_subscribers", [""],
+                                   "topics that need a subscriber before sim time starts",
+                                   read_only=True)
+        self.wait_timeout = declare(self, "wait_timeout", 10.0,
+                                    "longest wait for those subscribers [s]", low=0.0,
+                                    high=3600.0, read_only=True)
+        self.duration = declare(self, "duration", 0.0,
+                                "sim seconds to run, then stop stepping; 0: forever",
+                                low=0.0, high=1e7, read_only=True)
+        if self.get_parameter("use_sim_time").value:
+            raise ConfigError("parameter 'use_sim_time' must be false for world_sim: "
+                              "it is the clock")
+        config = load_world_config(path)
+        self.rig = SimulatedRig(config, seed=seeded_sequence(seed), impact_noise=impact_noise,
+                                physics_period=1.0 / physics_rate)
+        self.command = (self.rig.joint.theta, 0.0)
+        self.rejected_commands = 0
+        self._last_row = None
+
+        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.joint_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
+        self.object_pub = self.create_publisher(ObjectState, "world/object_state", SENSOR_QOS)
+        self.pose_pub = self.create_publisher(PoseStamped, "world/pose", SENSOR_QOS)
+        self.event_pub = self.create_publisher(WorldEvent, "world/events", EVENT_QOS)
+        self.create_subscription(JointState, "bat/joint_command", self._on_command, EVENT_QOS)
+        self._wall_start = None
+        self._wait_start = time.monotonic()
+        self._finished = False
+        self.create_timer(WALL_TICK, self._tick)
+        self.get_logger().info(
+            f"world_sim: {physics_rate:g} Hz physics at {self.real_time_factor:g}x real time, "
+            f"seed {seed}, impact noise {'on' if impact_noise else 'off'}, config {path}")
+
+    def _on_command(self, msg: JointState) -> None:
+        command = conversions.bat_joint(msg)
+        if command is None or not all(map(_finite, command)):
+            self.rejected_commands += 1
+            self.get_logger().warn(
+                f"ignored a bat command without a finite bat_joint position "
+                f"({self.rejected_commands} so far)", throttle_duration_sec=5.0)
+            return
+        self.command = command
+
+    def _ready(self) -> bool:
+        topics = [t for t in self.wait_topics if t]
+        waited = time.monotonic() - self._wait_start
+        if waited >= self.wait_timeout or not topics:
+            return True
+        return all(self.count_subscribers(t) > 0 for t in topics)
+
+    def _tick(self) -> None:
+        if self._finished:
+            return
+        if self._wall_start is None:
+            if not self._ready():
+                return
+            self._wall_start = time.monotonic()
+            self._publish_state()
+        target = (time.monotonic() - self._wall_start) * self.real_time_factor
+        for _ in range(self.max_steps_per_tick):
+            if self.rig.time + 0.5 * self.rig.physics_period > target:
+                break
+            if self.duration and self.rig.time >= self.duration - 1e-9:
+                self._finished = True
+                self.get_logger().info(f"world_sim: reached {self.duration:g} s of sim time")
+                break
+            for event in self.rig.step(*self.command):
+                self.event_pub.publish(conversions.world_event(event))
+            self._publish_state()
+
+    def _publish_state(self) -> None:
+        rig, now = self.rig, self.rig.time
+        clock = Clock()
+        clock.clock = conversions.to_time(now)
+        self.clock_pub.publish(clock)
+        self.joint_pub.publish(conversions.joint_state(rig.joint.theta, rig.joint.rate, now))
+        if rig.in_play:
+            self._last_row = rig.object.as_matrix()[0]
+        row = self._last_row
+        if row is None:
+            return
+        self.object_pub.publish(conversions.object_state(row, now, rig.in_play))
+        self.pose_pub.publish(conversions.pose_stamped(row, now))
+
+
+def _finite(value: float) -> bool:
+    return value == value and abs(value) != float("inf")
+
+
+def main(args=None):
+    run(WorldSim, args)
+
+
+if __name__ == "__main__":
+    main()
