@@ -29,9 +29,10 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
      ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
      explains the readings: after a drain and re-serve, or a kidnap), a fraction
      ``1 - w_fast / (recovery_ratio w_slow)`` (at most ``max_injection``) of the set is
-     replaced by fresh particles drawn *consistent with the current reading*: on the ray of the silhouette's centre, at any
-     range on the table, any shape, angle and a bounded velocity. The same draw seeds the first
-     frames, where a uniform prior has no particle near the truth.
+     replaced by fresh particles drawn *consistent with the current reading*: on the ray of the
+     silhouette's centre, at any range on the table, any shape, angle and a bounded velocity.
+     The same draw seeds the first frames, where a uniform prior has no particle near the
+     truth.
 
 Bad data: a reading that is NaN, infinite, out of the screen's range or inverted is rejected and
 counted (the particles are only predicted); a stamp not after the last one is dropped and
