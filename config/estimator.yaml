@@ -1,22 +1,25 @@
-# The particle filter's parameters (planar_batting_ros/core/estimator.py, EstimatorConfig);
-# the estimator node declares each as a ROS parameter with these defaults, and a test checks
-# that this file and the dataclass agree.
-particle_count: 2000
-process_noise_stddev: 0.0001
-measurement_noise_stddev: 0.1
-likelihood_floor: 0.001
-resample_threshold: 0.5
-resampling: systematic
-roughening: 0.2
-roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
-shape_switch_probability: 0.002
-recovery_slow_rate: 0.01
-recovery_fast_rate: 0.1
-recovery_ratio: 0.5
-max_injection: 0.3
-initial_injection: 0.5
-initial_frames: 10
-prior_speed: 1.0
-prior_spin: 2.0
-max_prediction_step: 0.02
-random_seed: -1
+# ROS parameter file of the estimator node: the particle filter's parameters
+# (planar_batting_ros/core/estimator.py, EstimatorConfig, where each is documented and its range
+# is given). Use: ros2 run planar_batting_ros estimator --ros-args --params-file <this file>.
+# test/core/test_config.py checks that these values are the dataclass's defaults.
+estimator:
+  ros__parameters:
+    particle_count: 2000
+    process_noise_stddev: 0.0001
+    measurement_noise_stddev: 0.1
+    likelihood_floor: 0.001
+    resample_threshold: 0.5
+    resampling: systematic
+    roughening: 0.2
+    roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
+    shape_switch_probability: 0.002
+    recovery_slow_rate: 0.01
+    recovery_fast_rate: 0.1
+    recovery_ratio: 0.5
+    max_injection: 0.3
+    initial_injection: 0.5
+    initial_frames: 10
+    prior_speed: 1.0
+    prior_spin: 2.0
+    max_prediction_step: 0.02
+    random_seed: -1

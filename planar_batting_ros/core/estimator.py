@@ -70,6 +70,30 @@ def _require(ok: bool, key: str, allowed: str, value) -> None:
         raise ConfigError(f"{key} must be {allowed}, got {value!r}")
 
 
+# Each numeric parameter: (description with units, lowest, highest allowed value). The node
+# declares its ROS parameters from this table, so the descriptors and validate() agree.
+PARAMETERS = {
+    "particle_count": ("particles in the set", 10, 1_000_000),
+    "process_noise_stddev": ("Eq. (6) impulse noise as process noise [N s]", 0.0, 1.0),
+    "measurement_noise_stddev": ("endpoint noise in the likelihood [screen units]", 1e-6, 10.0),
+    "likelihood_floor": ("weight of the outlier reading model", 0.0, 0.5),
+    "resample_threshold": ("resample when ESS < threshold * N", 0.01, 1.0),
+    "roughening": ("roughening jitter per unit of the set's spread * N^(-1/6)", 0.0, 10.0),
+    "shape_switch_probability": ("chance per resampled particle of a random shape",
+                                 0.0, 1.0),
+    "recovery_slow_rate": ("alpha_slow of the long-term likelihood average", 1e-6, 1.0),
+    "recovery_fast_rate": ("alpha_fast of the short-term likelihood average", 1e-6, 1.0),
+    "recovery_ratio": ("inject fresh particles when w_fast < ratio * w_slow", 0.01, 1.0),
+    "max_injection": ("largest fraction of the set drawn fresh in one update", 0.0, 1.0),
+    "initial_injection": ("fraction drawn from the reading in the first frames", 0.0, 1.0),
+    "initial_frames": ("frames that seed the set from the readings", 0, 10_000),
+    "prior_speed": ("velocity components of fresh particles in [-s, s] [m/s]", 0.0, 20.0),
+    "prior_spin": ("spins of fresh particles in [-w, w] [rad/s]", 0.0, 50.0),
+    "max_prediction_step": ("longest physics step of the prediction [s]", 1e-3, 0.1),
+    "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
+}
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """The filter's parameters; defaults here, mirrored by ``config/estimator.yaml``."""
@@ -100,38 +124,20 @@ class EstimatorConfig:
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
-        _require(isinstance(self.particle_count, int) and 10 <= self.particle_count <= 1_000_000,
-                 "particle_count", "an integer in [10, 1000000]", self.particle_count)
-        _require(self.process_noise_stddev >= 0, "process_noise_stddev", ">= 0 [N s]",
-                 self.process_noise_stddev)
-        _require(self.measurement_noise_stddev > 0, "measurement_noise_stddev",
-                 "> 0 [screen units]", self.measurement_noise_stddev)
-        _require(0 <= self.likelihood_floor < 1, "likelihood_floor", "in [0, 1)",
-                 self.likelihood_floor)
-        _require(0 < self.resample_threshold <= 1, "resample_threshold", "in (0, 1]",
-                 self.resample_threshold)
+        for key, (_, low, high) in PARAMETERS.items():
+            value = getattr(self, key)
+            kind = int if isinstance(low, int) else float
+            _require(isinstance(value, (int, float)) and not isinstance(value, bool)
+                     and (kind is float or isinstance(value, int)) and low <= value <= high,
+                     key, f"{'an integer' if kind is int else 'a number'} in [{low}, {high}]",
+                     value)
         _require(self.resampling in SCHEMES, "resampling", f"one of {sorted(SCHEMES)}",
                  self.resampling)
-        _require(self.roughening >= 0, "roughening", ">= 0", self.roughening)
         _require(len(self.roughening_floor) == 6 and min(self.roughening_floor) >= 0,
-                 "roughening_floor", "six values >= 0", self.roughening_floor)
-        _require(0 <= self.shape_switch_probability <= 1, "shape_switch_probability",
-                 "in [0, 1]", self.shape_switch_probability)
-        for key in ("recovery_slow_rate", "recovery_fast_rate"):
-            _require(0 < getattr(self, key) <= 1, key, "in (0, 1]", getattr(self, key))
+                 "roughening_floor", "six values >= 0 (x, y, phi, vx, vy, omega)",
+                 self.roughening_floor)
         _require(self.recovery_slow_rate < self.recovery_fast_rate, "recovery_slow_rate",
                  "below recovery_fast_rate", self.recovery_slow_rate)
-        _require(0 < self.recovery_ratio <= 1, "recovery_ratio", "in (0, 1]",
-                 self.recovery_ratio)
-        for key in ("max_injection", "initial_injection"):
-            _require(0 <= getattr(self, key) <= 1, key, "in [0, 1]", getattr(self, key))
-        _require(self.initial_frames >= 0, "initial_frames", ">= 0", self.initial_frames)
-        _require(self.prior_speed >= 0, "prior_speed", ">= 0 [m/s]", self.prior_speed)
-        _require(self.prior_spin >= 0, "prior_spin", ">= 0 [rad/s]", self.prior_spin)
-        _require(0 < self.max_prediction_step <= 0.1, "max_prediction_step", "in (0, 0.1] [s]",
-                 self.max_prediction_step)
-        _require(self.random_seed >= -1, "random_seed", "-1 (from entropy) or a seed >= 0",
-                 self.random_seed)
         return self
 
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
-from planar_batting_msgs.msg import CameraSegment, ObjectState, WorldEvent
+from planar_batting_msgs.msg import Belief, CameraSegment, ObjectState, ParticleSet, WorldEvent
 from sensor_msgs.msg import JointState
 
 from planar_batting_ros.core import rig
@@ -132,4 +133,53 @@ def world_event(event: rig.WorldEvent) -> WorldEvent:
     msg.kind = EVENT_KINDS[event.kind]
     msg.x, msg.y = float(event.x), float(event.y)
     msg.detail = event.detail
+    return msg
+
+
+def _array(typecode: str, values: np.ndarray) -> array.array:
+    """A message sequence field from a numpy array in one copy (element-wise is ~1000x slower)."""
+    out = array.array(typecode)
+    out.frombytes(np.ascontiguousarray(values, dtype=_NUMPY_TYPES[typecode]).tobytes())
+    return out
+
+
+_NUMPY_TYPES = {"d": np.float64, "B": np.uint8}
+
+
+def particle_set(particles, weights: np.ndarray, stamp: float) -> ParticleSet:
+    msg = ParticleSet()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.x = _array("d", particles.position[:, 0])
+    msg.y = _array("d", particles.position[:, 1])
+    msg.phi = _array("d", particles.angle)
+    msg.vx = _array("d", particles.velocity[:, 0])
+    msg.vy = _array("d", particles.velocity[:, 1])
+    msg.omega = _array("d", particles.angular_velocity)
+    msg.weight = _array("d", weights)
+    msg.shape_id = _array("B", particles.shape)
+    return msg
+
+
+def particle_rows(msg: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 7) particle rows and (N,) weights of a ParticleSet."""
+    columns = [np.frombuffer(getattr(msg, f), dtype=np.float64)
+               for f in ("x", "y", "phi", "vx", "vy", "omega")]
+    shape = np.frombuffer(msg.shape_id, dtype=np.uint8).astype(np.float64)
+    return np.column_stack(columns + [shape]), np.frombuffer(msg.weight, dtype=np.float64)
+
+
+def belief(summary, stamp: float) -> Belief:
+    """Belief message from a core :class:`~planar_batting_ros.core.estimator.Belief`."""
+    msg = Belief()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.best = object_state(summary.best.as_matrix()[0], stamp)
+    msg.mean = object_state(summary.mean, stamp)
+    msg.position_covariance = [float(v) for v in summary.position_covariance.ravel()]
+    msg.entropy = float(summary.entropy)
+    msg.shape_probability = _array("d", summary.shape_probability)
+    msg.effective_sample_size = float(summary.effective_sample_size)
+    msg.particle_count = int(summary.particle_count)
+    msg.rejected_measurement_count = int(summary.rejected_count)
     return msg

@@ -1,0 +1,140 @@
+"""estimator: the particle filter. ``camera/segment`` + ``joint_states`` -> the belief.
+
+Every camera segment is one filter update (:class:`~planar_batting_ros.core.estimator.
+ParticleFilter`): the particles are moved by the shared simulator with the bat's motion taken
+from the joint states received so far, weighted by the segment, and summarised. Per update it
+publishes, stamped with the segment's stamp:
+
+- ``estimator/particles`` (ParticleSet, every particle) and ``estimator/particle_poses``
+  (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove);
+- ``estimator/belief`` (Belief) and ``estimator/best_pose``
+  (geometry_msgs/PoseWithCovarianceStamped: the best particle with the set's position
+  covariance).
+
+Parameters: every field of :class:`EstimatorConfig` (see ``config/estimator.yaml``, a ROS
+parameter file for this node), declared with descriptors and validated at start-up, plus
+``world_config``. QoS: see :mod:`planar_batting_ros.nodes.common` (sensor streams in and out).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
+from planar_batting_msgs.msg import Belief, CameraSegment, ParticleSet
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.core.estimator import PARAMETERS, EstimatorConfig, ParticleFilter
+from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.common import (
+    SENSOR_QOS,
+    declare,
+    default_config_path,
+    run,
+    seeded_sequence,
+)
+
+STRUCTURAL = {"particle_count", "max_prediction_step", "random_seed"}
+DESCRIPTIONS = {
+    "resampling": "resampling scheme: systematic or multinomial",
+    "roughening_floor": "roughening floors: x, y [m], phi [rad], vx, vy [m/s], omega [rad/s]",
+}
+
+
+def declare_estimator_parameters(node: Node) -> EstimatorConfig:
+    """One ROS parameter per EstimatorConfig field; returns the validated config."""
+    defaults = EstimatorConfig()
+    values = {}
+    for field in dataclasses.fields(EstimatorConfig):
+        default = getattr(defaults, field.name)
+        if isinstance(default, tuple):
+            default = [float(v) for v in default]
+        if field.name in PARAMETERS:
+            description, low, high = PARAMETERS[field.name]
+            value = declare(node, field.name, default, description, low=low, high=high,
+                            read_only=field.name in STRUCTURAL)
+        else:
+            value = declare(node, field.name, default, DESCRIPTIONS[field.name])
+        values[field.name] = tuple(value) if isinstance(value, list) else value
+    return EstimatorConfig(**values).validate()
+
+
+class Estimator(Node):
+    NODE_NAME = "estimator"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        path = declare(self, "world_config", default_config_path("world.yaml"),
+                       "path of the world YAML (the filter's physics and camera)",
+                       read_only=True)
+        self.pose_array_size = declare(self, "pose_array_size", 500,
+                                       "particles shown in estimator/particle_poses",
+                                       low=0, high=1_000_000)
+        config = declare_estimator_parameters(self)
+        world = load_world_config(path)
+        simulator = Simulator(world, ShapeCatalog(density=world.density))
+        rng = np.random.default_rng(seeded_sequence(config.random_seed))
+        self.filter = ParticleFilter(config, world, simulator, rng)
+        self.track = JointTrack()
+        self.latencies: list[float] = []
+        self.particles_pub = self.create_publisher(ParticleSet, "estimator/particles",
+                                                   SENSOR_QOS)
+        self.poses_pub = self.create_publisher(PoseArray, "estimator/particle_poses",
+                                               SENSOR_QOS)
+        self.belief_pub = self.create_publisher(Belief, "estimator/belief", SENSOR_QOS)
+        self.best_pub = self.create_publisher(PoseWithCovarianceStamped, "estimator/best_pose",
+                                              SENSOR_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
+        self.create_subscription(CameraSegment, "camera/segment", self._on_segment,
+                                 SENSOR_QOS)
+        self.get_logger().info(f"estimator: {config.particle_count} particles, "
+                               f"seed {config.random_seed}")
+
+    def _on_joint(self, msg: JointState) -> None:
+        joint = conversions.bat_joint(msg)
+        if joint is not None:
+            self.track.add(conversions.to_seconds(msg.header.stamp), *joint)
+
+    def _on_segment(self, msg: CameraSegment) -> None:
+        received = time.perf_counter()
+        stamp = conversions.to_seconds(msg.header.stamp)
+        summary = self.filter.update(conversions.camera_reading(msg), stamp, self.track)
+        if summary is None:
+            self.get_logger().warn(f"dropped a segment stamped {stamp:.3f} s, not after the "
+                                   f"last ({self.filter.dropped_count} so far)",
+                                   throttle_duration_sec=5.0)
+            return
+        particles, weights = self.filter.particles, self.filter.weights
+        self.belief_pub.publish(conversions.belief(summary, stamp))
+        self.best_pub.publish(conversions.pose_with_covariance(
+            summary.best.as_matrix()[0], summary.position_covariance, stamp))
+        self.particles_pub.publish(conversions.particle_set(particles, weights, stamp))
+        if self.pose_array_size:
+            shown = slice(None, None, max(1, len(weights) // self.pose_array_size))
+            self.poses_pub.publish(conversions.pose_array(
+                particles.position[shown], particles.angle[shown], stamp))
+        self.latencies.append(time.perf_counter() - received)
+
+    def close(self) -> None:
+        if self.latencies:
+            ms = 1e3 * np.asarray(self.latencies)
+            # Printed, not logged: at shutdown the logging context may already be gone.
+            print(f"estimator: {len(ms)} updates, processing p50 {np.median(ms):.1f} ms, "
+                f"p95 {np.percentile(ms, 95):.1f} ms, {self.filter.rejected_count} readings "
+                f"rejected, {self.filter.dropped_count} dropped", file=sys.stderr, flush=True)
+
+
+def main(args=None):
+    run(Estimator, args)
+
+
+if __name__ == "__main__":
+    main()
