@@ -86,10 +86,21 @@ class SimulatedRig:
         events.extend(WorldEvent(GOAL_PASS, self.time, x, y, f"delta={d:.2f}")
                       for d in self.referee.deltas[passes])
         if not live[0]:
-            events.append(WorldEvent(DRAIN, self.time, x, y, f"serve={self.serve_count}"))
-            self.object = None
-            self._next_serve = self.time + self.config.serve.delay_after_drain
+            events.append(self.remove_object("drain"))
         return events
+
+    def remove_object(self, reason: str = "kidnap") -> WorldEvent | None:
+        """Take the object off the table now; the next serve follows after the usual delay.
+
+        To whoever watches only the camera this is a drain: experiments use it to test that an
+        estimator finds a re-served object again without being told.
+        """
+        if self.object is None:
+            return None
+        x, y = map(float, self.object.position[0])
+        self.object = None
+        self._next_serve = self.time + self.config.serve.delay_after_drain
+        return WorldEvent(DRAIN, self.time, x, y, f"serve={self.serve_count} {reason}")
 
     def _serve(self) -> WorldEvent:
         self.object = sample_serve(self.simulator, self.config.serve, 1, self.joint.theta,

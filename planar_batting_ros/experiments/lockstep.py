@@ -44,12 +44,14 @@ class Run:
 
 def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
                  command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
-                 on_frame=None) -> Run:
+                 on_frame=None, kidnap_times=()) -> Run:
     """Simulate ``duration`` seconds; every camera frame updates the filter.
 
     ``seed`` fixes the world (serves, impact noise), the camera noise and the filter's draws
-    through independent streams. ``on_frame(frame, filter)``, if given, sees each frame.
+    through independent streams. ``on_frame(frame, filter)``, if given, sees each frame. At each
+    of ``kidnap_times`` the object is taken off the table (a drain the filter is not told of).
     """
+    kidnaps = sorted(kidnap_times)
     world_seed, camera_seed, filter_seed = np.random.SeedSequence(seed).spawn(3)
     rig = SimulatedRig(world, seed=world_seed, physics_period=physics_period)
     camera_rng = np.random.default_rng(camera_seed)
@@ -59,6 +61,11 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
     run = Run()
     steps = round(duration / physics_period)
     for k in range(steps):
+        if kidnaps and rig.time >= kidnaps[0] - 1e-9:
+            kidnaps.pop(0)
+            event = rig.remove_object()
+            if event is not None:
+                run.events.append(event)
         run.events.extend(rig.step(*command(rig.time)))
         track.add(rig.time, rig.joint.theta, rig.joint.rate)
         if (k + 1) % per_frame:

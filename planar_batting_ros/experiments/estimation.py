@@ -1,0 +1,223 @@
+"""How well the estimator tracks the rig's object: shape, position, entropy, recovery.
+
+``python -m planar_batting_ros.experiments.estimation [--trials N] [--particles N ...]``
+
+Each trial is a seeded headless run (:func:`run_lockstep`: the rig's world with the open-loop
+bat theta = pi/6 sin(0.6 t), the camera model, the filter) of ``--duration`` seconds in which the
+object is taken off the table at ``--kidnap`` seconds and re-served 2 s later without the filter
+being told (as after a drain). Per serve it measures:
+
+- shape identification: the first time after the serve at which the posterior of the true shape
+  reaches 0.9;
+- position error of the best particle after 2 s of flight (serves with no impact in their first
+  2 s), next to the Cramér–Rao bound of that flight (:mod:`.information`): no estimator can do
+  better than the bound on average;
+- entropy: whether it falls during impact-free flight and rises after impacts;
+- recovery: for re-served objects, the first time the best particle is within 0.1 m.
+
+The figures are printed as a table; ``--plots DIR`` also writes PNG figures (entropy over time
+with the impacts marked, particle snapshots like the paper's Figs. 6-7).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from planar_batting_ros.core.config import WorldConfig, load_world_config
+from planar_batting_ros.core.estimator import EstimatorConfig
+from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, IMPACT_WALL, SERVE
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.errors import PlanarBattingError
+from planar_batting_ros.experiments.information import flight_position_bound
+from planar_batting_ros.experiments.lockstep import Run, run_lockstep
+
+IDENTIFIED = 0.9  # posterior of the true shape that counts as identified
+FOUND = 0.1  # [m] best-particle error that counts as found again
+FLIGHT = 2.0  # [s] of flight after which the position error is measured
+
+
+@dataclass
+class ServeRecord:
+    trial: int
+    index: int  # 1 for the trial's first serve, 2 for the re-serve, ...
+    start: float  # [s]
+    shape: int
+    first_impact: float  # [s] since the serve; inf when none
+    shape_time: float  # [s] since the serve until identified; inf when never
+    found_time: float  # [s] since the serve until the best particle is within FOUND
+    flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
+    flight_mean_error: float  # [m] weighted mean, same instant
+    flight_bound: float  # [m] Cramer-Rao sqrt(trace) at the same instant; nan as above
+    entropy_slope: float  # [nat/s] least-squares slope over the impact-free flight; nan if short
+    entropy_jumps: list  # per impact: max entropy in the 0.5 s after minus the value before
+
+
+def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
+                  ) -> list[ServeRecord]:
+    times = np.array([f.time for f in run.frames])
+    entropy = np.array([f.belief.entropy for f in run.frames])
+    serves = [e for e in run.events if e.kind == SERVE]
+    ends = [e.time for e in run.events if e.kind == DRAIN] + [math.inf]
+    impacts = np.array([e.time for e in run.events if e.kind in (IMPACT_BAT, IMPACT_WALL)])
+    records = []
+    for index, serve in enumerate(serves, start=1):
+        end = min(t for t in ends if t > serve.time)
+        frames = [f for f in run.frames if serve.time < f.time <= end and f.truth is not None]
+        if not frames:
+            continue
+        shape = int(frames[0].truth[6])
+        after = impacts[(impacts > serve.time) & (impacts <= end)]
+        first_impact = (after[0] - serve.time) if len(after) else math.inf
+        elapsed = np.array([f.time - serve.time for f in frames])
+        p_true = np.array([f.belief.shape_probability[shape] for f in frames])
+        error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
+        mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
+        record = ServeRecord(trial, index, serve.time, shape, first_impact,
+                             _first(elapsed, p_true >= IDENTIFIED), _first(elapsed, error <= FOUND),
+                             math.nan, math.nan, math.nan, math.nan, [])
+        if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
+            k = int(np.argmin(np.abs(elapsed - FLIGHT)))
+            record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
+            first_frame = frames[0]
+            bound = flight_position_bound(world, shapes, first_frame.truth,
+                                          FLIGHT - elapsed[0])
+            record.flight_bound = float(np.sqrt(np.trace(bound)))
+        flight = (times > serve.time + 0.5) & (times < serve.time + min(first_impact, 30.0))
+        if flight.sum() >= 25:
+            record.entropy_slope = float(np.polyfit(times[flight], entropy[flight], 1)[0])
+        for t in after:
+            before = np.flatnonzero(times < t)
+            window = (times > t) & (times <= t + 0.5)
+            if len(before) and window.any():
+                record.entropy_jumps.append(float(entropy[window].max() - entropy[before[-1]]))
+        records.append(record)
+    return records
+
+
+def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
+    hits = np.flatnonzero(reached)
+    return float(elapsed[hits[0]]) if len(hits) else math.inf
+
+
+def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, duration: float,
+             kidnap: float, seed: int, progress=None) -> tuple[list[ServeRecord], list[Run]]:
+    shapes = ShapeCatalog(density=world.density)
+    records, runs = [], []
+    for trial in range(trials):
+        run = run_lockstep(world, estimator, duration, seed + trial, kidnap_times=(kidnap,))
+        runs.append(run)
+        records.extend(serve_records(run, trial, world, shapes))
+        if progress:
+            progress(trial + 1, trials)
+    return records, runs
+
+
+def summary(records: list[ServeRecord]) -> dict:
+    """The measured figures of the estimator issue, over all serves."""
+    firsts = [r for r in records if r.index == 1]
+    reserves = [r for r in records if r.index > 1]
+    flights = [r for r in records if not math.isnan(r.flight_error)]
+    slopes = [r.entropy_slope for r in records if not math.isnan(r.entropy_slope)]
+    jumps = [j for r in records for j in r.entropy_jumps]
+    return {
+        "serves": len(records),
+        "shape identified within 3 s": _fraction([r.shape_time <= 3.0 for r in records]),
+        "shape identified within 3 s (first serves)": _fraction(
+            [r.shape_time <= 3.0 for r in firsts]),
+        "median time to identify the shape [s]": _median([r.shape_time for r in records]),
+        "serves with 2 s of flight": len(flights),
+        "median best-particle error after 2 s of flight [m]": _median(
+            [r.flight_error for r in flights]),
+        "median mean error after 2 s of flight [m]": _median(
+            [r.flight_mean_error for r in flights]),
+        "median Cramer-Rao bound after 2 s of flight [m]": _median(
+            [r.flight_bound for r in flights]),
+        "entropy falls in flight (fraction of serves)": _fraction([s < 0 for s in slopes]),
+        "entropy rises after an impact (fraction of impacts)": _fraction([j > 0 for j in jumps]),
+        "re-serves": len(reserves),
+        "found again within 3 s of a re-serve (error <= 0.1 m)": _fraction(
+            [r.found_time <= 3.0 for r in reserves]),
+        "median time to find a re-served object [s]": _median(
+            [r.found_time for r in reserves]),
+    }
+
+
+def _fraction(flags) -> float:
+    return float(np.mean(flags)) if len(flags) else math.nan
+
+
+def _median(values) -> float:
+    return float(np.median(values)) if len(values) else math.nan
+
+
+def format_summary(figures: dict, title: str) -> str:
+    width = max(map(len, figures))
+    lines = [title]
+    for key, value in figures.items():
+        text = f"{value:.3f}" if isinstance(value, float) else str(value)
+        lines.append(f"  {key:<{width}}  {text}")
+    return "\n".join(lines)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(
+        prog="python -m planar_batting_ros.experiments.estimation",
+        description="Measure the particle filter on seeded headless serves of the rig.")
+    parser.add_argument("--trials", type=int, default=20, help="seeded runs (default 20)")
+    parser.add_argument("--particles", type=int, nargs="+", default=[2000, 200],
+                        help="particle counts to measure (default 2000 200)")
+    parser.add_argument("--duration", type=float, default=12.0,
+                        help="sim seconds per run (default 12)")
+    parser.add_argument("--kidnap", type=float, default=6.0,
+                        help="sim second at which the object is taken off the table (default 6)")
+    parser.add_argument("--seed", type=int, default=0, help="first trial's seed (default 0)")
+    parser.add_argument("--world", default=None, help="world YAML (default: the defaults)")
+    parser.add_argument("--camera-noise", type=float, default=None,
+                        help="override the camera's endpoint noise (world and filter)")
+    parser.add_argument("--plots", default=None, help="directory for PNG figures")
+    args = parser.parse_args(argv)
+    if args.trials < 1 or args.duration <= 0 or min(args.particles) < 10:
+        parser.error("--trials >= 1, --duration > 0 and --particles >= 10 are required")
+    if not 0 < args.kidnap < args.duration:
+        parser.error("--kidnap must lie inside (0, --duration)")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        world = load_world_config(args.world)
+        if args.camera_noise is not None:
+            world = replace(world, camera=replace(world.camera, noise_stddev=args.camera_noise))
+        world.validate()
+        for count in args.particles:
+            estimator = EstimatorConfig(particle_count=count,
+                                        measurement_noise_stddev=world.camera.noise_stddev)
+            records, runs = evaluate(world, estimator, args.trials, args.duration, args.kidnap,
+                                     args.seed, progress=_progress)
+            print(format_summary(summary(records),
+                                 f"N = {count} particles, {args.trials} trials, camera noise "
+                                 f"{world.camera.noise_stddev:g}"), flush=True)
+            if args.plots:
+                from planar_batting_ros.plotting import write_estimation_figures
+                for path in write_estimation_figures(runs[0], world, args.plots,
+                                                     f"n{count}"):
+                    print(f"  wrote {path}")
+    except PlanarBattingError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _progress(done: int, total: int) -> None:
+    print(f"\r  trial {done}/{total}", end="" if done < total else "\n", file=sys.stderr,
+          flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

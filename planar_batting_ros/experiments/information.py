@@ -1,0 +1,56 @@
+"""How well *any* estimator can know the object in flight: the Cramér–Rao bound of the camera.
+
+Between serve and first impact the object flies exactly: its track is fixed by six numbers
+theta = (x0, y0, vx0, vy0, phi0, omega) (its shape known). Each camera frame reads both image
+endpoints with independent Gaussian noise sigma, so the Fisher information of n frames is
+``J^T J / sigma^2`` with J the Jacobian of the 2n endpoint values with respect to theta, and no
+unbiased estimator of the position at time t can have a smaller covariance than
+``A(t) F^-1 A(t)^T``, A(t) the Jacobian of the position at t. (Clipping at the screen edge only
+removes information, so this bound is optimistic there.) Used to judge the filter: its error
+cannot beat this, whatever it does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.shapes import ShapeCatalog
+
+
+def _endpoints(shapes, world: WorldConfig, params: np.ndarray, shape: int, times):
+    x0, y0, vx, vy, phi0, omega = params
+    g = np.asarray(world.gravity)
+    position = np.column_stack([x0 + vx * times + 0.5 * g[0] * times ** 2,
+                                y0 + vy * times + 0.5 * g[1] * times ** 2])
+    angle = phi0 + omega * times
+    u_low, u_high, _ = camera_model.project(
+        shapes, (position, angle, np.full(len(times), shape)), world.camera)
+    return np.concatenate([u_low, u_high])
+
+
+def flight_position_bound(world: WorldConfig, shapes: ShapeCatalog, initial: np.ndarray,
+                          duration: float, sigma: float | None = None) -> np.ndarray:
+    """(2, 2) Cramér–Rao bound on the position at ``duration`` after frames from 0 to then.
+
+    ``initial`` is the (7,) state at the first frame (x, y, phi, vx, vy, omega, shape).
+    """
+    sigma = world.camera.noise_stddev if sigma is None else sigma
+    times = np.arange(0.0, duration + 1e-9, 1.0 / world.camera.rate)
+    params = np.array([initial[0], initial[1], initial[3], initial[4], initial[2], initial[5]])
+    shape = int(initial[6])
+    step = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
+    jacobian = np.empty((2 * len(times), 6))
+    for k in range(6):
+        delta = np.zeros(6)
+        delta[k] = step[k]
+        jacobian[:, k] = (_endpoints(shapes, world, params + delta, shape, times)
+                          - _endpoints(shapes, world, params - delta, shape, times)) / (
+                              2 * step[k])
+    information = jacobian.T @ jacobian / sigma ** 2
+    covariance = np.linalg.pinv(information)
+    a = np.zeros((2, 6))
+    a[0, 0] = a[1, 1] = 1.0
+    a[0, 2] = a[1, 3] = duration
+    return a @ covariance @ a.T
