@@ -109,7 +109,9 @@ def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, durati
     shapes = ShapeCatalog(density=world.density)
     records, runs = [], []
     for trial in range(trials):
-        run = run_lockstep(world, estimator, duration, seed + trial, kidnap_times=(kidnap,))
+        # The first trial keeps particle snapshots (10 Hz) for the figures.
+        run = run_lockstep(world, estimator, duration, seed + trial, kidnap_times=(kidnap,),
+                           snapshot_every=5 if trial == 0 else 0)
         runs.append(run)
         records.extend(serve_records(run, trial, world, shapes))
         if progress:

@@ -18,6 +18,7 @@ from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import Belief, EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.rig import SimulatedRig, WorldEvent
+from planar_batting_ros.core.state import BodyState
 
 
 def sinusoid(amplitude: float, frequency: float):
@@ -37,19 +38,31 @@ class Frame:
 
 
 @dataclass
+class Snapshot:
+    """The particle set after one frame's update (for figures like the paper's Figs. 6-7)."""
+
+    time: float
+    particles: BodyState
+    weights: np.ndarray
+    bat_angle: float  # [rad]
+
+
+@dataclass
 class Run:
     frames: list[Frame] = field(default_factory=list)
     events: list[WorldEvent] = field(default_factory=list)
+    snapshots: list[Snapshot] = field(default_factory=list)
 
 
 def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
                  command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
-                 on_frame=None, kidnap_times=()) -> Run:
+                 on_frame=None, kidnap_times=(), snapshot_every: int = 0) -> Run:
     """Simulate ``duration`` seconds; every camera frame updates the filter.
 
     ``seed`` fixes the world (serves, impact noise), the camera noise and the filter's draws
     through independent streams. ``on_frame(frame, filter)``, if given, sees each frame. At each
     of ``kidnap_times`` the object is taken off the table (a drain the filter is not told of).
+    Every ``snapshot_every``-th frame (0: none) the particle set is kept in ``Run.snapshots``.
     """
     kidnaps = sorted(kidnap_times)
     world_seed, camera_seed, filter_seed = np.random.SeedSequence(seed).spawn(3)
@@ -81,6 +94,9 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
         belief = pf.update(reading, rig.time, track)
         frame = Frame(rig.time, truth, belief)
         run.frames.append(frame)
+        if snapshot_every and len(run.frames) % snapshot_every == 0:
+            run.snapshots.append(Snapshot(rig.time, pf.particles.copy(), pf.weights,
+                                          rig.joint.theta))
         if on_frame is not None:
             on_frame(frame, pf)
     return run
