@@ -18,7 +18,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -32,6 +32,9 @@ CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 PACKAGE = "planar_batting_ros"
+# How a parameter's type reads in an error; ROS does not convert 2 to 2.0 for a double.
+KINDS = {float: "a number with a decimal point", int: "an integer", bool: "true or false",
+         str: "a string", list: "a list"}
 
 
 def default_config_path(name: str) -> str:
@@ -60,11 +63,16 @@ def declare(node, name: str, default, description: str, *, low=None, high=None,
     elif low is not None and isinstance(default, int) and not isinstance(default, bool):
         descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
                                                  step=1)]
-    allowed = f"in [{low}, {high}]" if low is not None else f"a {type(default).__name__}"
+    kind = KINDS.get(type(default), type(default).__name__)
+    allowed = f"{kind} in [{low}, {high}]" if low is not None else kind
     try:
         value = node.declare_parameter(name, default, descriptor).value
-    except (InvalidParameterValueException, TypeError, ValueError) as error:
-        raise ConfigError(f"parameter {name!r} must be {allowed} ({description})") from error
+    except (InvalidParameterValueException, InvalidParameterTypeException, TypeError,
+            ValueError) as error:
+        given = getattr(node, "_parameter_overrides", {}).get(name)
+        got = f", got {given.value!r}" if given is not None else ""
+        raise ConfigError(f"parameter {name!r} must be {allowed}{got} ({description})"
+                          ) from error
     if type(value) is not type(default):
         raise ConfigError(f"parameter {name!r} must be {allowed}, got {value!r}")
     if low is not None and not low <= value <= high:
