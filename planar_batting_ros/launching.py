@@ -107,6 +107,7 @@ def ros_environment(domain_id, prefix=None, base=None):
     env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; conflicts with the discovery range
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('OPENBLAS_NUM_THREADS', '1')  # see planar_batting_ros/__init__.py
     return env
 
 

@@ -35,6 +35,7 @@ class Frame:
     time: float
     truth: np.ndarray | None  # (7,) x, y, phi, vx, vy, omega, shape
     belief: Belief
+    reading: camera_model.CameraReading
 
 
 @dataclass
@@ -52,6 +53,8 @@ class Run:
     frames: list[Frame] = field(default_factory=list)
     events: list[WorldEvent] = field(default_factory=list)
     snapshots: list[Snapshot] = field(default_factory=list)
+    estimator: ParticleFilter | None = None  # the filter as the run left it
+    track: JointTrack | None = None
 
 
 def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
@@ -71,7 +74,7 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
     pf = ParticleFilter(estimator, world, rig.simulator, np.random.default_rng(filter_seed))
     track = JointTrack()
     per_frame = max(1, round(1.0 / (world.camera.rate * physics_period)))
-    run = Run()
+    run = Run(estimator=pf, track=track)
     steps = round(duration / physics_period)
     for k in range(steps):
         if kidnaps and rig.time >= kidnaps[0] - 1e-9:
@@ -92,7 +95,7 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
         else:
             reading = camera_model.CameraReading(False, math.nan, math.nan)
         belief = pf.update(reading, rig.time, track)
-        frame = Frame(rig.time, truth, belief)
+        frame = Frame(rig.time, truth, belief, reading)
         run.frames.append(frame)
         if snapshot_every and len(run.frames) % snapshot_every == 0:
             run.snapshots.append(Snapshot(rig.time, pf.particles.copy(), pf.weights,

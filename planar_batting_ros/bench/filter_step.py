@@ -1,0 +1,101 @@
+"""Benchmark: particle-updates per second of one particle-filter step.
+
+``python -m planar_batting_ros.bench.filter_step [--counts 200 2000 20000] [--repeats 15]``
+
+The inputs are real: for each particle count a seeded headless run (rig, camera model, filter)
+goes for ``--warmup`` sim seconds, so the set is what the filter holds mid-serve; then the next
+update (prediction over one 20 ms frame with the measured bat, likelihood of the frame's
+reading, summaries, resampling when due) is timed ``--repeats`` times from that same state
+(median reported). The baseline is a straightforward per-particle Python loop over the same
+work on the same particles (the simulator, the projection and the likelihood called with one
+particle at a time), timed on a subset and reported per particle. Figures are ratios measured
+in the same run, since the machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+import numpy as np
+
+from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.estimator import EstimatorConfig
+from planar_batting_ros.experiments.lockstep import run_lockstep
+
+
+def _median_seconds(function, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int = 0) -> dict:
+    world = WorldConfig()
+    run = run_lockstep(world, EstimatorConfig(particle_count=count, random_seed=seed), warmup,
+                       seed)
+    pf, track = run.estimator, run.track
+    reading = run.frames[-1].reading
+    saved = (pf.particles.copy(), pf.log_weights.copy(), pf.time,
+             dataclasses.replace(pf._recovery))
+    stamp = pf.time + 1.0 / world.camera.rate
+
+    def restore():
+        pf.particles, pf.log_weights, pf.time = saved[0].copy(), saved[1].copy(), saved[2]
+        pf._recovery = dataclasses.replace(saved[3])
+
+    def vectorized():
+        restore()
+        pf.update(reading, stamp, track)
+
+    vector_seconds = _median_seconds(vectorized, repeats)
+
+    motion = track.motion(saved[2], stamp)
+    subset = min(loop_subset, count)
+
+    def per_particle():
+        for i in range(subset):
+            one = saved[0].take([i])
+            pf.simulator.step(one, motion, pf.rng, pf.config.process_noise_stddev)
+            u_low, u_high, in_front = camera_model.project(pf.shapes, one, pf.camera)
+            camera_model.log_likelihood(reading, u_low, u_high, in_front, pf.camera,
+                                        pf.config.likelihood_floor)
+
+    loop_seconds = _median_seconds(per_particle, max(1, repeats // 5)) / subset * count
+    restore()
+    return {"count": count, "vectorized_s": vector_seconds, "loop_s": loop_seconds,
+            "rate": count / vector_seconds, "loop_rate": count / loop_seconds,
+            "speedup": loop_seconds / vector_seconds}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m planar_batting_ros.bench.filter_step",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--counts", type=int, nargs="+", default=[200, 2000, 20000])
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--warmup", type=float, default=3.0,
+                        help="sim seconds of filtering before the timed step (default 3)")
+    parser.add_argument("--loop-subset", type=int, default=200,
+                        help="particles the per-particle loop is timed on (default 200)")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if min(args.counts) < 10 or args.repeats < 1 or args.warmup <= 0:
+        parser.error("--counts >= 10, --repeats >= 1 and --warmup > 0 are required")
+    print(f"{'particles':>10} {'step [ms]':>10} {'updates/s':>12} {'loop updates/s':>15} "
+          f"{'speed-up':>9}")
+    for count in args.counts:
+        r = measure(count, args.warmup, args.repeats, args.loop_subset)
+        print(f"{r['count']:>10} {1e3 * r['vectorized_s']:>10.2f} {r['rate']:>12,.0f} "
+              f"{r['loop_rate']:>15,.0f} {r['speedup']:>8.0f}x", flush=True)
+    print(f"(median of {args.repeats} steps after {args.warmup:g} s of filtering; "
+          f"loop timed on {args.loop_subset} particles)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
