@@ -184,3 +184,14 @@ def test_bat_motion_between_stamps_comes_from_the_joint_track():
     assert motion.rate(0.03) == pytest.approx(exact.rate(0.03))
     assert not track.add(0.02, 0.0, 0.0)  # stale samples are refused
     assert not track.add(1.0, math.nan, 0.0)
+
+
+def test_the_filters_projection_is_exact_to_well_below_the_noise():
+    from planar_batting_ros.core.estimator import PROJECTION_ITERATIONS
+    pf = make_filter()
+    pf.initialize(0.0, 0.0)  # uniform over the table: every distance and shape
+    fast = camera_model.project(SHAPES, pf.particles, WORLD.camera,
+                                iterations=PROJECTION_ITERATIONS)
+    exact = camera_model.project(SHAPES, pf.particles, WORLD.camera, iterations=10)
+    for a, b in zip(fast[:2], exact[:2]):
+        assert np.nanmax(np.abs(a - b)) < 1e-3 * WORLD.camera.noise_stddev
