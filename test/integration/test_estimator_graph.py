@@ -1,0 +1,66 @@
+"""The estimator node in the rig's graph: one belief per camera segment, consistent contents."""
+
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
+from planar_batting_msgs.msg import Belief, CameraSegment, ObjectState, ParticleSet
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from planar_batting_ros.nodes import conversions
+
+PARTICLES = 500
+SIM_SECONDS = 4.0
+
+
+def test_estimator_follows_the_camera(ros_graph, rclpy_node):
+    node = rclpy_node.node
+    deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    got = {name: [] for name in ("segments", "beliefs", "particles", "poses", "best", "truth")}
+    for topic, kind, name in [("camera/segment", CameraSegment, "segments"),
+                              ("estimator/belief", Belief, "beliefs"),
+                              ("estimator/particles", ParticleSet, "particles"),
+                              ("estimator/particle_poses", PoseArray, "poses"),
+                              ("estimator/best_pose", PoseWithCovarianceStamped, "best"),
+                              ("world/object_state", ObjectState, "truth")]:
+        node.create_subscription(kind, topic, got[name].append, deep)
+    ros_graph.start_executable("estimator", [
+        "--ros-args", "-p", f"particle_count:={PARTICLES}", "-p", "random_seed:=2",
+        "-p", "pose_array_size:=50"])
+    ros_graph.start_executable("camera")
+    ros_graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+    ros_graph.start_executable("world_sim", [
+        "--ros-args", "-p", "random_seed:=4", "-p", f"duration:={SIM_SECONDS}",
+        "-p", "wait_for_subscribers:=[camera/segment, estimator/belief, world/object_state]"])
+
+    def last_segment_answered():
+        if not got["segments"] or not got["beliefs"]:
+            return False
+        return (got["beliefs"][-1].header.stamp == got["segments"][-1].header.stamp
+                and conversions.to_seconds(got["segments"][-1].header.stamp)
+                >= SIM_SECONDS - 0.03)
+
+    deadline = time.monotonic() + 90
+    while not last_segment_answered() and time.monotonic() < deadline:
+        rclpy_node.spin_until(lambda: False, timeout=0.1)
+        ros_graph.raise_if_any_died()
+    assert last_segment_answered(), ros_graph.report()
+    codes = ros_graph.stop()
+    assert set(codes.values()) == {0}, (codes, ros_graph.report())
+
+    segment_stamps = [conversions.to_seconds(m.header.stamp) for m in got["segments"]]
+    belief_stamps = [conversions.to_seconds(m.header.stamp) for m in got["beliefs"]]
+    assert belief_stamps == segment_stamps  # one belief per segment, in order, same stamp
+    assert len(got["particles"]) == len(got["beliefs"]) == len(got["best"]) == len(got["poses"])
+    for belief in got["beliefs"]:
+        assert belief.particle_count == PARTICLES
+        assert math.isclose(sum(belief.shape_probability), 1.0, rel_tol=1e-9)
+        assert 1.0 <= belief.effective_sample_size <= PARTICLES + 1e-6
+        assert math.isfinite(belief.entropy)
+    rows, weights = conversions.particle_rows(got["particles"][-1])
+    assert rows.shape == (PARTICLES, 7) and math.isclose(weights.sum(), 1.0, rel_tol=1e-9)
+    assert len(got["poses"][-1].poses) <= 50 + 1
+    # The filter converges in flight: the set's spread shrinks from the first frames.
+    entropy = np.array([b.entropy for b in got["beliefs"]])
+    assert entropy[-25:].mean() < entropy[:5].mean()
