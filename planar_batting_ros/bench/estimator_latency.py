@@ -1,0 +1,113 @@
+"""Benchmark: does the estimator node keep up with the camera? Camera-to-belief latency.
+
+``python -m planar_batting_ros.bench.estimator_latency [--particles 2000 20000] [--seconds 20]``
+
+For each particle count, world_sim, camera and estimator run as real processes on this host
+(their own ROS domain, localhost-only discovery) at real time; a probe node in this process
+subscribes to ``camera/segment`` and ``estimator/belief`` and notes when each arrives (one
+clock, this process's). The latency of a frame is the arrival of its belief minus the arrival of
+its segment; frames whose belief never came are counted as missed. A node that keeps up at
+50 Hz has a p95 below the 20 ms between frames and misses none.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from planar_batting_ros import launching
+
+
+def measure(particles: int, seconds: float, domain_id: int) -> dict:
+    env = launching.ros_environment(domain_id)
+    launching.apply_to_current_process(env)
+    import rclpy
+    from planar_batting_msgs.msg import Belief, CameraSegment
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+
+    arrivals = {"segment": {}, "belief": {}}
+
+    def note(kind):
+        def callback(msg):
+            stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            arrivals[kind].setdefault(stamp, time.perf_counter())
+        return callback
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f"latency_probe_{particles}", context=context)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(CameraSegment, "camera/segment", note("segment"), qos)
+    node.create_subscription(Belief, "estimator/belief", note("belief"), qos)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        with launching.ProcessGraph(env) as graph:
+            graph.start_executable("estimator", ["--ros-args", "-p",
+                                                 f"particle_count:={particles}"])
+            graph.start_executable("camera")
+            graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+            graph.start_executable("world_sim", [
+                "--ros-args", "-p", f"duration:={seconds}", "-p",
+                "wait_for_subscribers:=[camera/segment, estimator/belief]"])
+            deadline = time.monotonic() + seconds + 60
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+                graph.raise_if_any_died()
+                if len(arrivals["segment"]) >= seconds * 50 - 1:
+                    break
+            end = time.monotonic() + 2.0  # let the last beliefs arrive
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+            log = graph.processes["estimator"]
+            graph.stop()
+            summary_line = [line for line in log.output().splitlines() if "updates," in line]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    frames = sorted(arrivals["segment"])
+    latency = np.array([arrivals["belief"][s] - arrivals["segment"][s] for s in frames
+                        if s in arrivals["belief"]])
+    return {"particles": particles, "frames": len(frames),
+            "missed": len(frames) - len(latency),
+            "p50_ms": 1e3 * float(np.median(latency)) if len(latency) else float("nan"),
+            "p95_ms": 1e3 * float(np.percentile(latency, 95)) if len(latency) else float("nan"),
+            "max_ms": 1e3 * float(latency.max()) if len(latency) else float("nan"),
+            "node": summary_line[-1].strip() if summary_line else ""}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m planar_batting_ros.bench.estimator_latency",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--particles", type=int, nargs="+", default=[2000, 20000])
+    parser.add_argument("--seconds", type=float, default=20.0, help="sim seconds per count")
+    parser.add_argument("--domain-id", type=int, default=None)
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if min(args.particles) < 10 or args.seconds <= 0:
+        parser.error("--particles >= 10 and --seconds > 0 are required")
+    domain = args.domain_id if args.domain_id is not None else launching.session_domain_id()
+    try:
+        print(f"{'particles':>10} {'frames':>7} {'missed':>7} {'p50 [ms]':>9} {'p95 [ms]':>9} "
+              f"{'max [ms]':>9}")
+        for count in args.particles:
+            r = measure(count, args.seconds, domain)
+            print(f"{r['particles']:>10} {r['frames']:>7} {r['missed']:>7} {r['p50_ms']:>9.1f} "
+                  f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f}", flush=True)
+            if r["node"]:
+                print(f"           node: {r['node']}")
+    except launching.LaunchError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
