@@ -53,6 +53,12 @@ TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
 CURVATURE_RADIUS_BOUND = 2.0  # [m]
 MAX_SAMPLES = 32
 ROOT_ITERATIONS = 30
+PLASTIC_AFTER = 4
+PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
+JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
+SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
+NEWTON_ITERATIONS = 50  # safeguarded: bisection alone reaches 1e-12 rad in 40
+SCAN_DIRECTIONS = 16
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -237,10 +243,20 @@ class Simulator:
         g = face_gap
         n = face_normal
         c = face_point
-        tips = np.flatnonzero(~on_face)
+        # The signed distance to the segment is the larger of the face's value and the tip's
+        # distance (taken over the directions that see that end of the segment). Off the face
+        # the tip wins; on it, only an overlap needs the tip too: a body straddling the bat's
+        # line beyond its end can have its deepest point within the segment's reach while the
+        # segment does not touch it (a tilted ellipse), and the face's value alone then jumps.
+        tips = np.flatnonzero(~on_face | (face_gap < 0.0))
         if len(tips):
-            tip = np.where((reach[tips] > length)[:, None], length * along[tips], 0.0)
+            far = reach[tips] > 0.5 * length
+            tip = np.where(far[:, None], length * along[tips], 0.0)
             tip_gap, direction = self._point_distance(tip, p[tips], phi[tips], shape[tips])
+            sees = np.where(far, 1.0, -1.0) * _dot(direction, along[tips]) <= 0.0
+            better = sees & (tip_gap > face_gap[tips])
+            tips, tip, tip_gap, direction = (tips[better], tip[better], tip_gap[better],
+                                             direction[better])
             g = g.copy()
             n = n.copy()
             c = c.copy()
@@ -252,22 +268,47 @@ class Simulator:
         point[rows] = c
         surface_vel[rows] = bat.rate(s)[..., None] * _perp(c)
 
-    def _point_distance(self, q, p, phi, shape, iterations: int = 6):
+    def _point_distance(self, q, p, phi, shape):
         """Signed distance from points q to the bodies, and the maximising direction.
 
-        ``dist(q, body) = max_a u(a).(q - p) - h(a - phi)`` for a convex body; the maximiser
-        ``u`` is the body's outward normal at its point nearest q. Newton's method from the
-        direction of q seen from the centre of mass; the objective is concave near the optimum
-        (its second derivative is minus the gap minus the radius of curvature).
+        ``dist(q, body) = max_a f(a)``, ``f(a) = u(a).(q - p) - h(a - phi)`` for a convex body;
+        the maximiser ``u`` is the body's outward normal at its point nearest q. f is concave
+        where it is positive (a minimum of sinusoids, each concave where positive), but it can
+        have a second, negative local maximum on the far side of a thin body. So: a scan of
+        :data:`SCAN_DIRECTIONS` directions picks the global maximum's basin, and Newton's method
+        on ``f'`` (``f'' = -(dist + radius of curvature)``), safeguarded by bisection in the
+        bracket the scan gives, converges in it to 1e-12 rad. The gap is then smooth in time to
+        rounding: a fixed, unconverged Newton iteration made it jump by millimetres between
+        nearby times, which made the root search crawl.
         """
         rel = q - p
-        a = np.arctan2(rel[:, 1], rel[:, 0])
-        for _ in range(iterations):
-            h, dh, ddh = self.shapes.support(shape, a - phi)
-            u = _unit(a)
-            slope = _dot(_perp(u), rel) - dh
-            curvature = np.minimum(-_dot(u, rel) - ddh, -1e-3)
-            a = a - np.clip(slope / curvature, -0.5, 0.5)
+        count = len(q)
+        spacing = 2 * np.pi / SCAN_DIRECTIONS
+        grid = (np.arctan2(rel[:, 1], rel[:, 0])[:, None]
+                + spacing * np.arange(SCAN_DIRECTIONS))
+        h = self.shapes.support(np.repeat(shape, SCAN_DIRECTIONS), (grid - phi[:, None]).ravel(),
+                                order=0)[0].reshape(grid.shape)
+        f = np.cos(grid) * rel[:, :1] + np.sin(grid) * rel[:, 1:] - h
+        a = grid[np.arange(count), f.argmax(axis=1)]
+        lo, hi = a - spacing, a + spacing
+        rows = np.arange(count)
+        for _ in range(NEWTON_ITERATIONS):
+            _, dh, ddh = self.shapes.support(shape[rows], a[rows] - phi[rows])
+            c, s = np.cos(a[rows]), np.sin(a[rows])
+            r = rel[rows]
+            slope = c * r[:, 1] - s * r[:, 0] - dh
+            curvature = np.minimum(-(c * r[:, 0] + s * r[:, 1]) - ddh, -1e-9)
+            ahead = slope > 0.0  # the maximum lies at larger angles
+            lo[rows] = np.where(ahead, a[rows], lo[rows])
+            hi[rows] = np.where(ahead, hi[rows], a[rows])
+            newton = a[rows] - slope / curvature
+            inside = (newton > lo[rows]) & (newton < hi[rows])
+            new = np.where(inside, newton, 0.5 * (lo[rows] + hi[rows]))
+            moved = np.abs(new - a[rows])
+            a[rows] = new
+            rows = rows[(moved > 1e-12) & (hi[rows] - lo[rows] > 1e-12)]
+            if not len(rows):
+                break
         h = self.shapes.support(shape, a - phi, order=0)[0]
         u = _unit(a)
         return _dot(u, rel) - h, u
@@ -445,6 +486,7 @@ class Simulator:
         body, feature = self._reachable(state, t_now, body, feature, bat, side)
         samples = self._sample_count(state, bat, body, feature)
         searching = np.ones(len(body), dtype=bool)
+        events = np.zeros(n, dtype=np.intp)
         impacts = []
         for _ in range(self.max_events):
             rows = np.flatnonzero(searching)
@@ -462,8 +504,11 @@ class Simulator:
             if not len(winner):
                 break
             self._advance(state, t_now, hitting, first[hitting], target, closest)
-            resolved = self._resolve(state, t_now, winner, body, feature, bat, side, rng, sigma)
+            events[hitting] += 1
+            resolved = self._resolve(state, t_now, winner, body, feature, bat, side, rng, sigma,
+                                     events[hitting] > PLASTIC_AFTER)
             searching[winner[resolved["settled"]]] = False
+            searching[resolved["jammed"]] = False
             impacts.append(resolved["impacts"])
         self._advance(state, t_now, np.flatnonzero(t_now < T), T, target, closest)
         correction = self._project(state, t_now, body, feature, bat, side)
@@ -483,14 +528,23 @@ class Simulator:
                     + state.angular_velocity[index][:, None] * _perp(offset))
         return velocity - contact.surface_velocity, offset
 
-    def _resolve(self, state, t_now, winner, body, feature, bat, side, rng, sigma):
-        """Apply the impulse at each winning pair; returns the impacts and which pairs settled."""
+    def _resolve(self, state, t_now, winner, body, feature, bat, side, rng, sigma, plastic):
+        """Apply the impulse at each winning pair; returns the impacts and which pairs settled.
+
+        A body that touches a second feature at the moment of its impact (gap below
+        :data:`JAM_GAP`) is jammed: instead of the single-contact law it gets the plastic,
+        frictionless impulse of both contacts at once (:func:`_two_contact_impulses`), and both
+        pairs settle for the rest of the step. ``plastic`` (W,) bool marks bodies that have had
+        more than :data:`PLASTIC_AFTER` impacts in the step; theirs is plastic and settles.
+        """
         index = body[winner]
         contact = self._contact(state, t_now, index, feature[winner], t_now[index], bat, side)
         relative, offset = self._relative_velocity(state, index, contact)
         approach = -_dot(contact.normal, relative)
         cfg = self.config
-        bouncing = approach > cfg.resting_speed
+        # Past PLASTIC_AFTER events in a step a body is chattering (a wedge that closes, as
+        # between the bat's tip and a wall, makes an infinite sequence of bounces): it settles.
+        bouncing = (approach > cfg.resting_speed) & ~plastic
         e = np.where(bouncing, cfg.restitution, 0.0)
         e_t = np.where(bouncing, cfg.tangential_restitution, 0.0)
         mass = self.shapes.mass[state.shape[index]]
@@ -499,17 +553,72 @@ class Simulator:
                                  cfg.friction)
         if sigma > 0 and bouncing.any():
             impulse[bouncing] += impulse_noise(int(bouncing.sum()), sigma, rng)
+        jam, partner = self._partners(state, t_now, winner, body, feature, bat, side)
+        if len(jam):
+            # Jammed bodies: replace their single-contact impulse by the two-contact one.
+            other = self._contact(state, t_now, body[partner], feature[partner],
+                                  t_now[body[partner]], bat, side)
+            first = _Contact(contact.gap[jam], contact.normal[jam], contact.point[jam],
+                             contact.surface_velocity[jam])
+            impulse[jam] = 0.0
+            bouncing[jam] = False
+            self._apply_two_contacts(state, index[jam], first, other)
         state.velocity[index], state.angular_velocity[index] = apply_impulse(
             state.velocity[index], state.angular_velocity[index], impulse, offset, mass, inertia)
         b = np.flatnonzero(bouncing)
-        return {"settled": ~bouncing,
+        return {"settled": ~bouncing, "jammed": partner,
                 "impacts": Impacts(index[b], t_now[index][b], feature[winner][b],
                                    contact.point[b], approach[b], impulse[b])}
 
-    def _project(self, state, t_now, body, feature, bat, side, passes: int = 6) -> float:
-        """Remove any overlap left at the step's end and cancel the approach velocity."""
+    def _partners(self, state, t_now, winner, body, feature, bat, side):
+        """Winners (positions in ``winner``) whose body touches another feature, and that pair.
+
+        Returns ``(jam, partner)``: indices into ``winner`` and rows of ``body`` (the nearest
+        other touching pair of the same body).
+        """
+        hitting = np.zeros(len(state), dtype=bool)
+        hitting[body[winner]] = True
+        others = np.flatnonzero(hitting[body])
+        others = others[~np.isin(others, winner)]
+        if not len(others):
+            return np.zeros(0, np.intp), np.zeros(0, np.intp)
+        gap = self._contact(state, t_now, body[others], feature[others], t_now[body[others]],
+                            bat, side, full=False).gap
+        close = gap <= JAM_GAP
+        others, gap = others[close], gap[close]
+        order = np.lexsort((gap, body[others]))  # nearest first within each body
+        others = others[order]
+        others = others[np.unique(body[others], return_index=True)[1]]
+        where = np.full(len(state), -1)
+        where[body[winner]] = np.arange(len(winner))
+        return where[body[others]], others
+
+    def _apply_two_contacts(self, state, index, first: _Contact, second: _Contact) -> None:
+        """Cancel the approach at two contacts of each body ``index`` at once, in place."""
+        mass = self.shapes.mass[state.shape[index]]
+        inertia = self.shapes.inertia[state.shape[index]]
+        rel1, off1 = self._relative_velocity(state, index, first)
+        rel2, off2 = self._relative_velocity(state, index, second)
+        impulse1, impulse2 = _two_contact_impulses(
+            _dot(first.normal, rel1), _dot(second.normal, rel2), first.normal, second.normal,
+            off1, off2, mass, inertia)
+        for impulse, offset in ((impulse1, off1), (impulse2, off2)):
+            state.velocity[index], state.angular_velocity[index] = apply_impulse(
+                state.velocity[index], state.angular_velocity[index], impulse, offset, mass,
+                inertia)
+
+    def _project(self, state, t_now, body, feature, bat, side, passes: int = 8) -> float:
+        """Remove any overlap left at the step's end and cancel the approach velocity.
+
+        A body overlapping one feature moves out along its normal (exact for a wall or the bat's
+        face). A body overlapping two (jammed between the bat and a wall, or in a corner) moves
+        by the translation that zeroes both linearised gaps, ``n_k . d = -g_k``; where the two
+        normals are nearly opposite (a squeeze) that translation is a large move along the wedge,
+        the way the body is squeezed out (the system's determinant is floored). Then the
+        approach velocity is cancelled: a plastic impulse with friction at one contact, the
+        plastic frictionless two-contact impulse at two.
+        """
         deepest = 0.0
-        cfg = self.config
         for _ in range(passes):
             if not len(body):
                 break
@@ -518,20 +627,80 @@ class Simulator:
             if not len(over):
                 break
             deepest = max(deepest, float(-contact.gap[over].min()))
-            # One correction per body per pass; a corner's second contact waits for the next.
-            over = over[np.unique(body[over], return_index=True)[1]]
-            index = body[over]
-            normal = contact.normal[over]
-            state.position[index] -= contact.gap[over][:, None] * normal
-            moved = _Contact(contact.gap[over], normal, contact.point[over]
-                             - contact.gap[over][:, None] * normal,
-                             contact.surface_velocity[over])
-            relative, offset = self._relative_velocity(state, index, moved)
-            mass = self.shapes.mass[state.shape[index]]
-            inertia = self.shapes.inertia[state.shape[index]]
-            impulse = impact_impulse(relative, normal, offset, mass, inertia, 0.0, 0.0,
-                                     cfg.friction)
-            state.velocity[index], state.angular_velocity[index] = apply_impulse(
-                state.velocity[index], state.angular_velocity[index], impulse, offset, mass,
-                inertia)
+            # A second contact that merely touches joins the deepest one: projecting out of one
+            # alone would push the body into the other, and the passes would alternate.
+            near = np.flatnonzero(contact.gap < PROJECT_TOUCH)
+            near = near[np.isin(body[near], body[over])]
+            order = near[np.lexsort((contact.gap[near], body[near]))]  # deepest first per body
+            first_row = np.unique(body[order], return_index=True)[1]
+            next_row = np.minimum(first_row + 1, len(order) - 1)
+            has_second = (next_row > first_row) & (body[order[next_row]] == body[order[first_row]])
+            first = order[first_row]
+            pair = np.where(has_second, order[next_row], -1)
+            single, double = first[pair < 0], np.stack([first[pair >= 0], pair[pair >= 0]])
+            self._project_single(state, body[single], _take(contact, single))
+            if double.shape[1]:
+                self._project_double(state, body[double[0]], _take(contact, double[0]),
+                                     _take(contact, double[1]))
         return deepest
+
+    def _project_single(self, state, index, contact: _Contact) -> None:
+        if not len(index):
+            return
+        shift = -contact.gap[:, None] * contact.normal
+        state.position[index] += shift
+        moved = _Contact(contact.gap, contact.normal, contact.point + shift,
+                         contact.surface_velocity)
+        relative, offset = self._relative_velocity(state, index, moved)
+        mass = self.shapes.mass[state.shape[index]]
+        inertia = self.shapes.inertia[state.shape[index]]
+        impulse = impact_impulse(relative, contact.normal, offset, mass, inertia, 0.0, 0.0,
+                                 self.config.friction)
+        state.velocity[index], state.angular_velocity[index] = apply_impulse(
+            state.velocity[index], state.angular_velocity[index], impulse, offset, mass, inertia)
+
+    def _project_double(self, state, index, c1: _Contact, c2: _Contact) -> None:
+        n1, n2 = c1.normal, c2.normal
+        det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
+        g1, g2 = c1.gap, c2.gap
+        # Cramer's rule for n1.d = -g1, n2.d = -g2. Nearly opposite normals (a squeeze, where
+        # the body barely fits between the features) give a large move along the wedge, the
+        # way the body is squeezed out; |det| is floored so an exact squeeze stays finite.
+        safe = np.where(det >= 0.0, 1.0, -1.0) * np.maximum(np.abs(det), SQUEEZE_SINE)
+        d = np.stack([(-g1 * n2[:, 1] + g2 * n1[:, 1]) / safe,
+                      (-g2 * n1[:, 0] + g1 * n2[:, 0]) / safe], axis=1)
+        state.position[index] += d
+        moved = [_Contact(c.gap, c.normal, c.point + d, c.surface_velocity) for c in (c1, c2)]
+        self._apply_two_contacts(state, index, *moved)
+
+
+def _take(contact: _Contact, rows) -> _Contact:
+    return _Contact(contact.gap[rows], contact.normal[rows], contact.point[rows],
+                    contact.surface_velocity[rows])
+
+
+def _two_contact_impulses(v1, v2, n1, n2, r1, r2, mass, inertia):
+    """Plastic frictionless impulses at two contacts of one body: the 2x2 LCP.
+
+    Find ``l >= 0`` with ``w = v + W l >= 0`` and ``l . w = 0``, where v (normal relative
+    velocities, (P,) each) and the Delassus matrix ``W_jk = n_j.n_k / m + (r_j x n_j)(r_k x
+    n_k) / I`` give the normal velocities after the impulses. The four cases (none, one, the
+    other, both) are tried, and the valid one taken. Returns the two (P, 2) impulses [N s].
+    """
+    c1 = r1[:, 0] * n1[:, 1] - r1[:, 1] * n1[:, 0]
+    c2 = r2[:, 0] * n2[:, 1] - r2[:, 1] * n2[:, 0]
+    w11 = 1.0 / mass + c1 * c1 / inertia
+    w22 = 1.0 / mass + c2 * c2 / inertia
+    w12 = _dot(n1, n2) / mass + c1 * c2 / inertia
+    det = w11 * w22 - w12 * w12
+    safe = np.where(det > 1e-12 * w11 * w22, det, np.inf)
+    both1 = (-v1 * w22 + v2 * w12) / safe
+    both2 = (-v2 * w11 + v1 * w12) / safe
+    only1 = np.maximum(-v1 / w11, 0.0)
+    only2 = np.maximum(-v2 / w22, 0.0)
+    ok1 = v2 + w12 * only1 >= -1e-15
+    ok2 = v1 + w12 * only2 >= -1e-15
+    okb = (both1 >= 0.0) & (both2 >= 0.0) & np.isfinite(safe)
+    l1 = np.where(okb, both1, np.where(ok1, only1, np.where(ok2, 0.0, only1)))
+    l2 = np.where(okb, both2, np.where(ok1, 0.0, np.where(ok2, only2, 0.0)))
+    return l1[:, None] * n1, l2[:, None] * n2
