@@ -82,6 +82,9 @@ class BatMotion:
                           np.abs(self.acceleration(self.duration)))
 
 
+ROUNDING_RATE = 1e-12  # [rad/s] rates this small are rounding, not motion
+
+
 class JointFollower:
     """The arm's joint: tracks (position, velocity) setpoints, never exceeding its limits.
 
@@ -114,7 +117,8 @@ class JointFollower:
         """
         a = self.config.acceleration_limit
         slack = distance - 0.5 * rate * dt
-        if slack >= 0.0:
+        if slack >= -ROUNDING_RATE * dt:
+            slack = max(slack, 0.0)
             return a * (np.sqrt(0.25 * dt * dt + 2.0 * slack / a) - 0.5 * dt)
         return 2.0 * distance / dt - rate
 
@@ -124,7 +128,8 @@ class JointFollower:
         Only a joint that reverses within the step (end rate below zero) has a turning point
         inside it, at ``v^2 / (2 |acc|)`` past its start.
         """
-        if rate <= 0.0 or distance >= 0.5 * rate * dt:
+        # A rounding-level rate at the limit has no turning point worth braking for.
+        if rate <= ROUNDING_RATE or distance >= 0.5 * rate * dt:
             return np.inf
         return -rate * rate / (2.0 * max(distance, 1e-300))
 
@@ -132,7 +137,9 @@ class JointFollower:
         """Advance the joint by dt towards the setpoint; return the motion over the step."""
         cfg = self.config
         a = cfg.acceleration_limit
-        error = float(target_theta) - self.theta
+        # A setpoint beyond a limit means "go to the limit": aiming past it would make the
+        # approach and the braking bound fight, and the joint would chatter there.
+        error = float(np.clip(target_theta, cfg.angle_min, cfg.angle_max)) - self.theta
         # Closing the error within one period where braking allows it keeps the joint from
         # chattering about the setpoint.
         approach = np.sign(error) * min(np.sqrt(2 * a * abs(error)), abs(error) / dt)
@@ -144,6 +151,9 @@ class JointFollower:
         acceleration = float(np.clip((desired - self.rate) / dt, -a, a))
         acceleration = min(acceleration, self._turning_bound(up, self.rate, dt))
         acceleration = max(acceleration, -self._turning_bound(down, -self.rate, dt))
+        # At a limit with a rounding-level rate the turning bound is huge; the acceleration
+        # limit still holds (the final clip of theta absorbs a rounding-level overshoot).
+        acceleration = float(np.clip(acceleration, -a, a))
         motion = BatMotion.constant_acceleration(self.theta, self.rate, acceleration, dt)
         # The clip only absorbs rounding: the bounds above keep theta1 within the limits.
         self.theta = float(np.clip(motion.theta1, cfg.angle_min, cfg.angle_max))
