@@ -107,7 +107,8 @@ class ShapeCatalog:
         t = np.linspace(0.0, 2 * np.pi, BOUNDARY_SAMPLES, endpoint=False)
         self._step = 2 * np.pi / TABLE_SAMPLES
         table_angles = np.arange(TABLE_SAMPLES + 1) * self._step
-        outlines, masses, inertias, areas, h_rows, dh_rows, polar_origins = [], [], [], [], [], [], []
+        outlines, masses, inertias, areas = [], [], [], []
+        h_rows, dh_rows, polar_origins = [], [], []
         for spec in specs:
             r = spec.polar_radius(t)
             polygon = np.stack([r * np.cos(t), r * np.sin(t)], axis=1)

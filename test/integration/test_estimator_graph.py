@@ -30,6 +30,11 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
         "-p", "pose_array_size:=50"])
     ros_graph.start_executable("camera")
     ros_graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+    # Every reader (ours and the nodes') must be matched before sim time starts.
+    readers = {"camera/segment": 2, "world/object_state": 2, "joint_states": 1}
+    assert rclpy_node.spin_until(lambda: all(
+        node.count_subscribers(t) >= n for t, n in readers.items()), timeout=60), \
+        ros_graph.report()
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", "random_seed:=4", "-p", f"duration:={SIM_SECONDS}",
         "-p", "wait_for_subscribers:=[camera/segment, estimator/belief, world/object_state]"])
@@ -37,9 +42,10 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     def last_segment_answered():
         if not got["segments"] or not got["beliefs"]:
             return False
+        outputs = {len(got[k]) for k in ("beliefs", "particles", "poses", "best")}
         return (got["beliefs"][-1].header.stamp == got["segments"][-1].header.stamp
                 and conversions.to_seconds(got["segments"][-1].header.stamp)
-                >= SIM_SECONDS - 0.03)
+                >= SIM_SECONDS - 0.03 and len(outputs) == 1)
 
     deadline = time.monotonic() + 90
     while not last_segment_answered() and time.monotonic() < deadline:

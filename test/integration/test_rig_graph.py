@@ -61,6 +61,10 @@ def run_graph(ros_graph, rclpy_node, world_file):
     commands = rclpy_node.node.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
     ros_graph.start_executable("camera", ["--ros-args", "-p", f"world_config:={world_file}",
                                           "-p", "noise_stddev:=0.0"])
+    # world_sim waits for subscribers, but any one will do: make sure the camera's is there.
+    assert rclpy_node.spin_until(
+        lambda: rclpy_node.node.count_subscribers("world/object_state") >= 2, timeout=60), \
+        ros_graph.report()
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", f"world_config:={world_file}", "-p", "random_seed:=5",
         "-p", "impact_noise:=false", "-p", "real_time_factor:=1.0",
