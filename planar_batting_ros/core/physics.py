@@ -48,6 +48,7 @@ from planar_batting_ros.core.state import BodyState
 
 GRAZE_TOLERANCE = 1e-4  # deepest overlap a contact may reach unseen between two samples [m]
 TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
+ROOT_TOLERANCE = 1e-11  # contact times are refined until the gap is this small [m]
 # The radius of curvature entering the dip bound for a spinning body. Flat-sided shapes have
 # larger radii on thin arcs, where a rare missed graze is caught by the end-of-step projection.
 CURVATURE_RADIUS_BOUND = 2.0  # [m]
@@ -56,6 +57,7 @@ ROOT_ITERATIONS = 30
 PLASTIC_AFTER = 4
 PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
+MAX_SQUEEZE = 0.05  # [m]
 SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
 NEWTON_ITERATIONS = 50  # safeguarded: bisection alone reaches 1e-12 rad in 40
 SCAN_DIRECTIONS = 16
@@ -150,24 +152,32 @@ class Simulator:
     def closest_approach(self, position, velocity, duration, target) -> np.ndarray:
         """Closest distance of each centre of mass to ``target`` over a flight of ``duration``.
 
-        ``|p(s) - target|^2`` is a quartic in s; Newton's method on its derivative, started at
-        the minimiser of the straight-line approximation, finds the interior minimum, and the
-        endpoints bound it. (N,) ndarray [m].
+        ``|p(s) - target|^2`` is a quartic in s; Newton's method on its derivative, from the
+        minimiser of the straight-line approximation and from 0, T/2 and T, finds the interior
+        minima, and the endpoints bound it. position, velocity (N, 2) [m, m/s]; duration (N,)
+        or scalar [s]; target (2,) [m]. Returns (N,) ndarray [m].
         """
         rel = position - np.asarray(target, dtype=float)
         g = self.gravity
+        duration = np.broadcast_to(np.asarray(duration, dtype=float), rel.shape[:1])
         speed2 = np.maximum(_dot(velocity, velocity), 1e-30)
-        s = np.clip(-_dot(rel, velocity) / speed2, 0.0, duration)
-        for _ in range(3):
-            p = rel + velocity * s[:, None] + 0.5 * g * (s * s)[:, None]
-            dp = velocity + g * s[:, None]
+        # The quartic can have two local minima (a parabola passing the target twice): Newton
+        # from four starts, the best one kept, and the endpoints.
+        starts = [np.clip(-_dot(rel, velocity) / speed2, 0.0, duration), np.zeros_like(duration),
+                  0.5 * duration, duration]
+        s = np.concatenate(starts)
+        rel4, vel4, dur4 = (np.concatenate([x] * 4) for x in (rel, velocity, duration))
+        for _ in range(8):
+            p = rel4 + vel4 * s[:, None] + 0.5 * g * (s * s)[:, None]
+            dp = vel4 + g * s[:, None]
             slope = _dot(p, dp)
-            curvature = np.maximum(_dot(dp, dp) + _dot(p, np.broadcast_to(g, p.shape)), 1e-12)
-            s = np.clip(s - slope / curvature, 0.0, duration)
-        end = rel + velocity * np.asarray(duration)[..., None] + 0.5 * g * (
-            np.asarray(duration) ** 2)[..., None]
-        mid = rel + velocity * s[:, None] + 0.5 * g * (s * s)[:, None]
-        return np.sqrt(np.minimum.reduce([_dot(rel, rel), _dot(end, end), _dot(mid, mid)]))
+            curvature = np.maximum(_dot(dp, dp) + p @ g, 1e-12)
+            s = np.clip(s - slope / curvature, 0.0, dur4)
+        p = rel4 + vel4 * s[:, None] + 0.5 * g * (s * s)[:, None]
+        end = rel + velocity * duration[:, None] + 0.5 * g * (duration ** 2)[:, None]
+        candidates = np.concatenate([_dot(p, p).reshape(4, -1), _dot(rel, rel)[None],
+                                     _dot(end, end)[None]])
+        return np.sqrt(candidates.min(axis=0))
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -411,8 +421,8 @@ class Simulator:
     def _refine(self, state, t_now, body, feature, bat, side, a, ga, b, gb):
         """Illinois regula falsi on brackets ga > 0 >= gb; returns the contact times.
 
-        A pair is done when its gap is within TOUCH_TOLERANCE of zero or its bracket is
-        narrower than 1e-10 s; the time returned is the latest with a gap of at most the
+        A pair is done when its gap is within ROOT_TOLERANCE of zero or its bracket is
+        narrower than 1e-12 s; the time returned is the latest with a gap of at most the
         tolerance, so the bodies touch without measurable overlap.
         """
         a, ga, b, gb = a.copy(), ga.copy(), b.copy(), gb.copy()
@@ -427,8 +437,8 @@ class Simulator:
             c = np.clip(c, a[open_], b[open_])
             gc = self._contact(state, t_now, body[open_], feature[open_], c, bat, side,
                                full=False).gap
-            close = (np.abs(gc) <= TOUCH_TOLERANCE) | (b[open_] - a[open_] <= 1e-10)
-            result[open_[close]] = np.where(np.abs(gc[close]) <= TOUCH_TOLERANCE, c[close],
+            close = (np.abs(gc) <= ROOT_TOLERANCE) | (b[open_] - a[open_] <= 1e-12)
+            result[open_[close]] = np.where(np.abs(gc[close]) <= ROOT_TOLERANCE, c[close],
                                             b[open_[close]])
             done[open_[close]] = True
             inside = gc <= 0.0
@@ -606,8 +616,21 @@ class Simulator:
             state.velocity[index], state.angular_velocity[index] = apply_impulse(
                 state.velocity[index], state.angular_velocity[index], impulse, offset, mass,
                 inertia)
+        # Then Coulomb friction at each contact, bounded by mu times its normal impulse: it
+        # stops the slip that would otherwise spin a jammed body up (and its outline would
+        # sweep into the features it is settled against).
+        for contact, impulse in ((first, impulse1), (second, impulse2)):
+            relative, offset = self._relative_velocity(state, index, contact)
+            tangent = _perp(contact.normal)
+            arm = offset[:, 0] * tangent[:, 1] - offset[:, 1] * tangent[:, 0]
+            compliance = 1.0 / mass + arm * arm / inertia
+            bound = self.config.friction * np.hypot(impulse[:, 0], impulse[:, 1])
+            size = np.clip(-_dot(tangent, relative) / compliance, -bound, bound)
+            state.velocity[index], state.angular_velocity[index] = apply_impulse(
+                state.velocity[index], state.angular_velocity[index], size[:, None] * tangent,
+                offset, mass, inertia)
 
-    def _project(self, state, t_now, body, feature, bat, side, passes: int = 8) -> float:
+    def _project(self, state, t_now, body, feature, bat, side, passes: int = 12) -> float:
         """Remove any overlap left at the step's end and cancel the approach velocity.
 
         A body overlapping one feature moves out along its normal (exact for a wall or the bat's
@@ -669,6 +692,9 @@ class Simulator:
         safe = np.where(det >= 0.0, 1.0, -1.0) * np.maximum(np.abs(det), SQUEEZE_SINE)
         d = np.stack([(-g1 * n2[:, 1] + g2 * n1[:, 1]) / safe,
                       (-g2 * n1[:, 0] + g1 * n2[:, 0]) / safe], axis=1)
+        # A squeeze moves the body at most MAX_SQUEEZE per pass; the passes continue it.
+        length = np.hypot(d[:, 0], d[:, 1])
+        d *= (np.minimum(length, MAX_SQUEEZE) / np.maximum(length, 1e-300))[:, None]
         state.position[index] += d
         moved = [_Contact(c.gap, c.normal, c.point + d, c.surface_velocity) for c in (c1, c2)]
         self._apply_two_contacts(state, index, *moved)

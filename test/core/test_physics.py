@@ -1,0 +1,295 @@
+"""The simulator against analytic bounces and over long seeded random runs (DESIGN §3).
+
+Analytic cases use a disk (radius 0.5, no offset between its polar origin and centre of mass),
+for which every contact quantity has a closed form; the random runs use all seven shapes served
+from the world's serve distribution and from faster throws, under sinusoidal bats.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from planar_batting_ros.core.bat import BatMotion
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.state import BodyState
+
+WORLD = WorldConfig()
+SHAPES = ShapeCatalog(density=WORLD.density)
+RADIUS = 0.5
+GAP_TOLERANCE = 1e-6  # deepest overlap allowed after any step [m]
+LEFT, CEILING, RIGHT = -0.3, 8.0, 8.5
+
+
+def simulator(**changes) -> Simulator:
+    return Simulator(dataclasses.replace(WORLD, **changes), SHAPES)
+
+
+def disk(x, y, vx=0.0, vy=0.0, w=0.0, phi=0.0) -> BodyState:
+    return BodyState.from_arrays(x, y, phi, vx, vy, w, 0)
+
+
+def run_to_first_impact(sim, state, bat, steps=400):
+    """Step until the first impact; returns (impacts, velocity before the step, step index)."""
+    for k in range(steps):
+        before = state.copy()
+        result = sim.step(state, bat, noise_stddev=0.0)
+        if len(result.impacts):
+            return result.impacts, before, k
+    raise AssertionError("no impact")
+
+
+def test_disk_dropped_on_the_resting_bat_bounces_with_minus_e_and_no_spin():
+    sim = simulator()
+    height = 1.3  # gap between the disk and the bat's face at the start [m]
+    state = disk(4.0, RADIUS + height)
+    T = 0.005
+    impacts, before, k = run_to_first_impact(sim, state, BatMotion.hold(0.0, T))
+    g = -WORLD.gravity[1]
+    t_hit = math.sqrt(2 * height / g)
+    # Time of flight to 1e-9 s: the root search refines the contact time, never samples it.
+    assert k * T + impacts.time[0] == pytest.approx(t_hit, abs=1e-9)
+    assert impacts.approach_speed[0] == pytest.approx(g * t_hit, rel=1e-9)
+    # The state at the step's end has flown on from the bounce: undo that flight exactly.
+    rest = T - impacts.time[0]
+    vy_after = state.velocity[0, 1] + g * rest
+    assert vy_after == pytest.approx(WORLD.restitution * g * t_hit, rel=1e-9)
+    assert state.velocity[0, 0] == pytest.approx(0.0, abs=1e-12)
+    assert state.angular_velocity[0] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(impacts.point[0], [4.0, 0.0], atol=1e-9)
+
+
+def test_disk_thrown_at_the_left_wall_bounces_with_minus_e_and_no_spin():
+    # Gravity along -x turns the left wall into a floor for an exact drop.
+    sim = simulator(gravity=(-1.0, 0.0))
+    height = 0.8
+    state = disk(LEFT + RADIUS + height, 4.0)
+    T = 0.02
+    impacts, _, k = run_to_first_impact(sim, state, BatMotion.hold(-0.5, T))
+    t_hit = math.sqrt(2 * height)
+    assert k * T + impacts.time[0] == pytest.approx(t_hit, abs=1e-9)
+    assert impacts.feature[0] == sim.feature_names.index("left")
+    vx_after = state.velocity[0, 0] + (T - impacts.time[0])
+    assert vx_after == pytest.approx(WORLD.restitution * t_hit, rel=1e-9)
+    assert state.velocity[0, 1] == 0.0 and state.angular_velocity[0] == pytest.approx(0, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_frictionless_wall_keeps_tangential_velocity_and_spin(seed):
+    rng = np.random.default_rng(seed)
+    sim = simulator(friction=0.0, gravity=(0.0, 0.0))
+    n = 200
+    vx = -rng.uniform(0.5, 3.0, n)
+    vy, w = rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)
+    state = BodyState.from_arrays(LEFT + RADIUS + rng.uniform(0.01, 0.2, n), 4.0, 0.0, vx, vy,
+                                  w, 0)
+    result = sim.step(state, BatMotion.hold(-0.5, 1.0), noise_stddev=0.0)
+    assert len(result.impacts) == n
+    np.testing.assert_allclose(state.velocity[:, 0], -WORLD.restitution * vx, rtol=1e-9)
+    # The tabulated disk's support point lies within ~1e-12 m of the centre's normal line.
+    np.testing.assert_allclose(state.velocity[:, 1], vy, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(state.angular_velocity, w, rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_sticking_disk_reverses_its_contact_slip_by_tangential_restitution(seed):
+    # Slow slip relative to the approach keeps the candidate impulse inside the friction cone.
+    rng = np.random.default_rng(seed)
+    sim = simulator(gravity=(0.0, 0.0))
+    n = 200
+    vx = -rng.uniform(1.0, 3.0, n)
+    vy, w = rng.uniform(-0.1, 0.1, n), rng.uniform(-0.2, 0.2, n)
+    state = BodyState.from_arrays(LEFT + RADIUS + 0.05, 4.0, 0.0, vx, vy, w, 0)
+    slip_before = vy - RADIUS * w  # contact point at (-r, 0): its y-velocity is vy - r w
+    sim.step(state, BatMotion.hold(-0.5, 0.1), noise_stddev=0.0)
+    slip_after = state.velocity[:, 1] - RADIUS * state.angular_velocity
+    np.testing.assert_allclose(slip_after, -WORLD.tangential_restitution * slip_before,
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(state.velocity[:, 0], -WORLD.restitution * vx, rtol=1e-9)
+
+
+@pytest.mark.parametrize("rate", (0.2, 0.5, 1.0))
+def test_bat_swung_upwards_launches_a_resting_disk(rate):
+    sim = simulator(gravity=(0.0, 0.0))
+    reach = 5.0
+    state = disk(reach, RADIUS + 1e-12)
+    T = 0.01
+    result = sim.step(state, BatMotion(0.0, rate, rate * T, rate, T), noise_stddev=0.0)
+    assert len(result.impacts) == 1 and result.impacts.time[0] == pytest.approx(0.0, abs=1e-9)
+    # The bat's contact point moves normal to its face at rate * reach; the disk leaves with
+    # (1 + e) times that and no spin (there is no slip to resist).
+    assert state.velocity[0, 1] == pytest.approx((1 + WORLD.restitution) * rate * reach,
+                                                 rel=1e-9)
+    assert abs(state.velocity[0, 0]) < 1e-9
+    assert abs(state.angular_velocity[0]) < 1e-9
+
+
+def _serve(rng, n, fast=False):
+    serve = WORLD.serve
+    speed = 16.0 if fast else serve.speed_range
+    return BodyState.from_arrays(rng.uniform(*serve.x_range, n), rng.uniform(*serve.y_range, n),
+                                 rng.uniform(0, 2 * np.pi, n), rng.uniform(-speed, speed, n),
+                                 rng.uniform(-speed, speed, n),
+                                 rng.uniform(-serve.spin_range, serve.spin_range, n),
+                                 rng.integers(0, len(SHAPES), n))
+
+
+def sinusoid(omega, step, t, amplitude=np.pi / 6):
+    """theta = A sin(omega t) over [t, t + step] as a BatMotion (exact endpoints and rates)."""
+    a, w = amplitude, omega
+    return BatMotion(a * np.sin(w * t), a * w * np.cos(w * t), a * np.sin(w * (t + step)),
+                     a * w * np.cos(w * (t + step)), step)
+
+
+def _check_no_penetration(sim, state, theta):
+    live = sim.in_play(state)
+    gaps = sim.gaps(state.take(live), theta)
+    assert gaps.min(initial=np.inf) >= -GAP_TOLERANCE
+    x = state.position[live, 0]
+    y = state.position[live, 1]
+    assert np.all((x > LEFT) & (x < RIGHT) & (y < CEILING))
+
+
+@pytest.mark.parametrize("step, omega, fast, seed", [
+    (0.005, 1.0, False, 0), (0.02, 0.6, False, 1), (0.02, 0.2, True, 2), (0.005, 0.8, True, 3)])
+def test_no_tunnelling_or_penetration_over_long_random_runs(step, omega, fast, seed):
+    T = step
+    rng = np.random.default_rng(seed)
+    sim = simulator()
+    n = 250
+    state = _serve(rng, n, fast)
+    t = 0.0
+    # Long enough for the served bodies to reach the bat, be batted, jam and drain.
+    duration = 7.0 if T > 0.01 else 3.0
+    impacts = 0
+    while t < duration - 1e-9:
+        bat = sinusoid(omega, T, t)
+        result = sim.step(state, bat, rng)
+        impacts += len(result.impacts)
+        t += T
+        _check_no_penetration(sim, state, bat.theta1)
+    assert impacts > 50  # the run did exercise contacts
+    assert np.all(np.isfinite(state.velocity))
+
+
+def _drop_on_level_bat(sim, shape, rng):
+    n = len(shape)
+    state = BodyState.from_arrays(rng.uniform(2, 6, n), 2.0, rng.uniform(0, 2 * np.pi, n), 0.0,
+                                  0.0, 0.0, shape)
+    # 1 cm above the bat: a level one, since on a slope round bodies roll into the corner by the
+    # joint.
+    state.position[:, 1] += 0.01 - sim.gaps(state, 0.0)[:, sim.bat_feature]
+    return state
+
+
+def _mechanical_energy(state):
+    mass, inertia = SHAPES.mass[state.shape], SHAPES.inertia[state.shape]
+    return (0.5 * mass * (state.velocity ** 2).sum(1) + 0.5 * inertia * state.angular_velocity ** 2
+            - mass * (state.position @ np.asarray(WORLD.gravity)))
+
+
+def test_bodies_on_the_held_bat_settle_without_sinking():
+    rng = np.random.default_rng(7)
+    sim = simulator()
+    shape = np.repeat(np.arange(len(SHAPES)), 10)
+    state = _drop_on_level_bat(sim, shape, rng)
+    start = _mechanical_energy(state)
+    # Without impact noise: with it (5 cm/s per impact on 2 g) bodies never stop bouncing.
+    for _ in range(800):
+        sim.step(state, BatMotion.hold(0.0, 0.02), noise_stddev=0.0)
+        gaps = sim.gaps(state, 0.0)[:, sim.bat_feature]
+        assert gaps.min() >= -GAP_TOLERANCE  # never sinks
+    # 16 s later nearly all bodies touch the bat (a rocking flat-sided body may hop a little).
+    assert np.mean(gaps <= 1e-6) >= 0.9 and gaps.max() < 0.05
+    # Disks come to rest. The other shapes rock on their curved sides like rigid pendulums
+    # (that motion is almost lossless); they must not have gained energy.
+    disks = shape == 0
+    assert np.hypot(*state.velocity[disks].T).max() < 1e-6
+    assert np.all(_mechanical_energy(state) <= start + 1e-12)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_bouncing_among_fixed_walls_never_gains_energy(seed):
+    rng = np.random.default_rng(seed)
+    sim = simulator()
+    n = 200
+    state = _serve(rng, n)
+    mass = SHAPES.mass[state.shape]
+    inertia = SHAPES.inertia[state.shape]
+    g = np.asarray(WORLD.gravity)
+
+    def energy(s):
+        return (0.5 * mass * (s.velocity ** 2).sum(1) + 0.5 * inertia * s.angular_velocity ** 2
+                - mass * (s.position @ g))
+
+    T = 0.02
+    previous = energy(state)
+    for _ in range(500):
+        sim.step(state, BatMotion.hold(0.2, T), noise_stddev=0.0)
+        now = energy(state)
+        # The projection may lift a resting body by its overlap (at most g T^2 / 2).
+        assert np.all(now <= previous + mass * 1e-9)
+        previous = now
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_closest_approach_matches_dense_sampling(seed):
+    rng = np.random.default_rng(seed)
+    sim = simulator()
+    n = 3000
+    position = rng.uniform(-2, 2, (n, 2))
+    velocity = rng.uniform(-5, 5, (n, 2))
+    duration = rng.uniform(0.01, 2.0, n)
+    target = np.array([0.3, -0.2])
+    g = np.asarray(WORLD.gravity)
+
+    def sample(s):
+        path = (position[:, None, :] + velocity[:, None, :] * s[..., None]
+                + 0.5 * g * s[..., None] ** 2)
+        distance = np.linalg.norm(path - target, axis=2)
+        return distance.min(axis=1), s[np.arange(n), distance.argmin(axis=1)]
+
+    coarse, best = sample(np.linspace(0, 1, 2001)[None, :] * duration[:, None])
+    # Then finely around the best coarse sample (two coarse spacings either side).
+    width = duration / 1000
+    fine = np.clip(best[:, None] + np.linspace(-1, 1, 2001)[None, :] * width[:, None], 0,
+                   duration[:, None])
+    sampled = np.minimum(coarse, sample(fine)[0])
+    exact = sim.closest_approach(position, velocity, duration, target)
+    assert np.all(exact <= sampled + 1e-12)
+    np.testing.assert_allclose(exact, sampled, atol=1e-5)
+
+
+def test_a_body_jammed_between_the_tip_and_the_right_wall_is_squeezed_out_cleanly():
+    sim = simulator()
+    T = 0.02
+    rng = np.random.default_rng(11)
+    results = []
+    for shape in range(len(SHAPES)):
+        # The tip at theta = -0.3 is at x = 7.64; the right wall at 8.5. A body resting on the
+        # wall just above the tip, then the bat swings up at full speed and squeezes it.
+        theta = -0.3
+        width = SHAPES.min_width[shape]
+        state = BodyState.from_arrays(RIGHT - width / 2, 8 * np.sin(theta) + 0.6,
+                                      rng.uniform(0, 2 * np.pi), 0.0, -0.5, 0.0, shape)
+        gaps = sim.gaps(state, theta)[0]
+        state.position[0] += [gaps[2] - 0.01, max(0.02 - gaps[3], 0.0)]  # 1 cm off the wall
+        t = 0.0
+        while theta < 0.25:
+            bat = BatMotion(theta, 1.0, theta + T, 1.0, T)
+            before = state.position.copy()
+            result = sim.step(state, bat, rng)
+            results.append(result)
+            theta += T
+            t += T
+            _check_no_penetration(sim, state, theta)
+            # No jumps: the body moves no farther than its speed allows plus a small correction.
+            assert np.hypot(*(state.position - before).T)[0] < 20.0 * T + 1e-3
+    # Known limit: jammed pairs settle for the rest of the step, so at full bat speed the tip
+    # (8 m/s, 16 cm per 20 ms step) sweeps centimetres into the body before the end-of-step
+    # projection squeezes it out; bounded well below the sweep.
+    assert max(r.max_correction for r in results) < 0.1
+    assert sum(len(r.impacts) for r in results) > 0
