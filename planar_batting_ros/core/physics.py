@@ -28,8 +28,34 @@ sticking impulse (e = e_t = 0, friction still bounded by the cone) and that pair
 again in the step; at the end of every step any overlap (at most ``|g| T^2 / 2``, from gravity
 pressing a resting body in) is removed by moving the body out along the contact normal and
 cancelling its approach velocity. So a body comes to rest, or rolls, instead of bouncing forever
-within one step, and the state at every step's end has no penetration. Each body resolves at
-most ``max_events`` impacts per step; past that it flies out the step and is projected.
+within one step, and the state at every step's end has no penetration. A body past
+``PLASTIC_AFTER`` impacts in a step is chattering (a closing wedge makes infinitely many bounces
+in finite time); its further impacts are plastic and settle. Each body resolves at most
+``max_events`` impacts per step; past that it flies out the step and is projected.
+
+Jams (a body wedged between the bat's tip and the right wall, or in the corner by the joint):
+
+- *At an impact.* If the body also touches another feature (gap below ``JAM_GAP``), the single-
+  contact law is replaced by the plastic two-contact impulse: the 2x2 linear complementarity
+  problem ``l >= 0, w = v + W l >= 0, l.w = 0`` on the normal velocities with the Delassus
+  matrix W of the two contacts (solved by trying its four cases), then Coulomb friction at each
+  contact bounded by mu times its normal impulse (it stops the slip that would spin a jammed body
+  up). Both pairs settle for the rest of the step.
+- *At the step's end.* A body overlapping two features (or overlapping one and touching another)
+  moves by the translation zeroing both linearised gaps, ``n_k . d = -g_k`` (Cramer's rule). When
+  the normals are nearly opposite (a true squeeze: the body barely fits) that translation is a
+  large move along the wedge, the way the body is squeezed out; the determinant is floored at
+  ``SQUEEZE_SINE`` and each pass moves at most ``MAX_SQUEEZE``. The approach velocities at both
+  contacts are then cancelled by the same two-contact impulse. (A Gauss-Seidel projection of one
+  contact per pass pushed such a body into the other feature and back, leaving overlaps of
+  ~1e-3 m.) Known limit: settled pairs are not searched again in the step, so a fast tip (8 m/s)
+  sweeps up to centimetres into a jammed body within a 20 ms step before this projection
+  squeezes it out; ``StepResult.max_correction`` reports it.
+
+The bat's gap is the signed distance to a segment: the larger of the face's value and the
+distance to the nearer tip (over the directions that see that end). The tip distance is a 1-D
+maximisation, solved by a coarse scan and safeguarded Newton to 1e-12 rad, so gaps are smooth in
+time and the contact-time search (Illinois, to ``ROOT_TOLERANCE``) converges in a few steps.
 
 A body whose centre of mass is below ``drain_height`` has left the table: it only flies.
 """

@@ -293,3 +293,14 @@ def test_a_body_jammed_between_the_tip_and_the_right_wall_is_squeezed_out_cleanl
     # projection squeezes it out; bounded well below the sweep.
     assert max(r.max_correction for r in results) < 0.1
     assert sum(len(r.impacts) for r in results) > 0
+
+
+def test_the_world_step_benchmark_runs_at_tiny_size():
+    from planar_batting_ros.bench import world_step
+
+    rows = world_step.run(sizes=(1, 4), step_lengths=(0.02,), settle=0.1, measure=0.04,
+                          loop_bodies=2)
+    assert [(r.bodies, r.step, r.loop_bodies) for r in rows] == [(1, 0.02, 1), (4, 0.02, 2)]
+    assert all(r.vector_rate > 0 and r.loop_rate > 0 and np.isfinite(r.ratio) for r in rows)
+    table = world_step.format_table(rows)
+    assert len(table.splitlines()) == 4 and "ratio" in table
