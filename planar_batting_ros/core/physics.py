@@ -54,7 +54,7 @@ Jams (a body wedged between the bat's tip and the right wall, or in the corner b
 
 The bat's gap is the signed distance to a segment: the larger of the face's value and the
 distance to the nearer tip (over the directions that see that end). The tip distance is a 1-D
-maximisation, solved by a coarse scan and safeguarded Newton to 1e-12 rad, so gaps are smooth in
+maximisation, solved by a coarse scan and safeguarded Newton to 1e-8 rad, so gaps are smooth in
 time and the contact-time search (Illinois, to ``ROOT_TOLERANCE``) converges in a few steps.
 
 A body whose centre of mass is below ``drain_height`` has left the table: it only flies.
@@ -85,8 +85,10 @@ PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
 MAX_SQUEEZE = 0.05  # [m]
 SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
-NEWTON_ITERATIONS = 50  # safeguarded: bisection alone reaches 1e-12 rad in 40
+NEWTON_ITERATIONS = 50  # safeguarded: bisection alone reaches 1e-8 rad in 25
 SCAN_DIRECTIONS = 16
+HALF_TURN_DIRECTIONS = 8  # first scan: the half-turn facing q, where a positive maximum lies
+DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -310,24 +312,43 @@ class Simulator:
         ``dist(q, body) = max_a f(a)``, ``f(a) = u(a).(q - p) - h(a - phi)`` for a convex body;
         the maximiser ``u`` is the body's outward normal at its point nearest q. f is concave
         where it is positive (a minimum of sinusoids, each concave where positive), but it can
-        have a second, negative local maximum on the far side of a thin body. So: a scan of
-        :data:`SCAN_DIRECTIONS` directions picks the global maximum's basin, and Newton's method
-        on ``f'`` (``f'' = -(dist + radius of curvature)``), safeguarded by bisection in the
-        bracket the scan gives, converges in it to 1e-12 rad. The gap is then smooth in time to
-        rounding: a fixed, unconverged Newton iteration made it jump by millimetres between
-        nearby times, which made the root search crawl.
+        have a second, negative local maximum on the far side of a thin body. Where q lies
+        outside the body the maximiser is within 90 degrees of the direction of q from the
+        centre of mass (``u.(q - p) = h + dist > 0``): a scan of
+        :data:`HALF_TURN_DIRECTIONS` directions over that half-turn picks the maximum's basin and
+        Newton's method on ``f'`` (``f'' = -(dist + radius of curvature)``), safeguarded by
+        bisection within one spacing, converges in it; a positive result is then the global
+        maximum. The rows that end negative (q inside, or another basin) are redone from a scan
+        of :data:`SCAN_DIRECTIONS` over the whole turn. Either way the direction converges to
+        :data:`DIRECTION_TOLERANCE` (f is stationary there, so the distance is exact to
+        rounding) and the gap is smooth in time: a fixed, unconverged Newton iteration made it
+        jump by millimetres between nearby times, which made the root search crawl.
         """
         rel = q - p
-        count = len(q)
-        spacing = 2 * np.pi / SCAN_DIRECTIONS
-        grid = (np.arctan2(rel[:, 1], rel[:, 0])[:, None]
-                + spacing * np.arange(SCAN_DIRECTIONS))
-        h = self.shapes.support(np.repeat(shape, SCAN_DIRECTIONS), (grid - phi[:, None]).ravel(),
+        a, value = self._scan_and_maximise(rel, phi, shape, np.pi, HALF_TURN_DIRECTIONS)
+        redo = np.flatnonzero(value < 0.0)
+        if len(redo):
+            a[redo], value[redo] = self._scan_and_maximise(rel[redo], phi[redo], shape[redo],
+                                                           2 * np.pi, SCAN_DIRECTIONS)
+        return value, _unit(a)
+
+    def _scan_and_maximise(self, rel, phi, shape, span, directions):
+        """Best of ``directions`` directions spread over ``span`` about the direction of q,
+        then safeguarded Newton within one spacing of it (a basin of ``f``'s maximum)."""
+        spacing = span / directions
+        offsets = spacing * (np.arange(directions) - 0.5 * (directions - 1))
+        grid = np.arctan2(rel[:, 1], rel[:, 0])[:, None] + offsets
+        h = self.shapes.support(np.repeat(shape, directions), (grid - phi[:, None]).ravel(),
                                 order=0)[0].reshape(grid.shape)
-        f = np.cos(grid) * rel[:, :1] + np.sin(grid) * rel[:, 1:] - h
-        a = grid[np.arange(count), f.argmax(axis=1)]
-        lo, hi = a - spacing, a + spacing
-        rows = np.arange(count)
+        scan = np.cos(grid) * rel[:, :1] + np.sin(grid) * rel[:, 1:] - h
+        start = grid[np.arange(len(rel)), scan.argmax(axis=1)]
+        return self._maximise_direction(rel, phi, shape, start, start - spacing,
+                                        start + spacing)
+
+    def _maximise_direction(self, rel, phi, shape, a, lo, hi):
+        """Safeguarded Newton on ``f'`` in the brackets [lo, hi]; returns (a, f(a))."""
+        a, lo, hi = a.copy(), lo.copy(), hi.copy()
+        rows = np.arange(len(a))
         for _ in range(NEWTON_ITERATIONS):
             _, dh, ddh = self.shapes.support(shape[rows], a[rows] - phi[rows])
             c, s = np.cos(a[rows]), np.sin(a[rows])
@@ -338,16 +359,19 @@ class Simulator:
             lo[rows] = np.where(ahead, a[rows], lo[rows])
             hi[rows] = np.where(ahead, hi[rows], a[rows])
             newton = a[rows] - slope / curvature
-            inside = (newton > lo[rows]) & (newton < hi[rows])
+            # Not strict: at convergence the Newton point is the bracket's end it came from,
+            # and bisecting then would throw the converged value away.
+            inside = (newton >= lo[rows]) & (newton <= hi[rows])
             new = np.where(inside, newton, 0.5 * (lo[rows] + hi[rows]))
             moved = np.abs(new - a[rows])
             a[rows] = new
-            rows = rows[(moved > 1e-12) & (hi[rows] - lo[rows] > 1e-12)]
+            # f is stationary at the maximum, so a direction within 1e-8 rad of it gives the
+            # distance to ~f'' 1e-16 m: converged.
+            rows = rows[(moved > DIRECTION_TOLERANCE) & (hi[rows] - lo[rows] > DIRECTION_TOLERANCE)]
             if not len(rows):
                 break
         h = self.shapes.support(shape, a - phi, order=0)[0]
-        u = _unit(a)
-        return _dot(u, rel) - h, u
+        return a, np.cos(a) * rel[:, 0] + np.sin(a) * rel[:, 1] - h
 
     # -- the step ---------------------------------------------------------------------------
 
