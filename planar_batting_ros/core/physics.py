@@ -85,10 +85,12 @@ PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
 MAX_SQUEEZE = 0.05  # [m]
 SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
-NEWTON_ITERATIONS = 50  # safeguarded: bisection alone reaches 1e-8 rad in 25
+NEWTON_ITERATIONS = 12  # passes of the tip distance's search; 7 reach 1e-8 rad
 SCAN_DIRECTIONS = 16
 HALF_TURN_DIRECTIONS = 8  # first scan: the half-turn facing q, where a positive maximum lies
 DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
+DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
+SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -286,7 +288,11 @@ class Simulator:
         # the tip wins; on it, only an overlap needs the tip too: a body straddling the bat's
         # line beyond its end can have its deepest point within the segment's reach while the
         # segment does not touch it (a tilted ellipse), and the face's value alone then jumps.
-        tips = np.flatnonzero(~on_face | (face_gap < 0.0))
+        # Only a body whose bounding circle reaches past an end of the bat can straddle it.
+        centre_reach = _dot(p, along)
+        radius = self.shapes.radius[shape]
+        near_end = (centre_reach < radius) | (centre_reach > length - radius)
+        tips = np.flatnonzero(~on_face | ((face_gap < 0.0) & near_end))
         if len(tips):
             far = reach[tips] > 0.5 * length
             tip = np.where(far[:, None], length * along[tips], 0.0)
@@ -333,8 +339,8 @@ class Simulator:
         return value, _unit(a)
 
     def _scan_and_maximise(self, rel, phi, shape, span, directions):
-        """Best of ``directions`` directions spread over ``span`` about the direction of q,
-        then safeguarded Newton within one spacing of it (a basin of ``f``'s maximum)."""
+        """Best of ``directions`` directions spread over ``span`` about the direction of q, then
+        the maximum within one spacing of it (where a concave f has it)."""
         spacing = span / directions
         offsets = spacing * (np.arange(directions) - 0.5 * (directions - 1))
         grid = np.arctan2(rel[:, 1], rel[:, 0])[:, None] + offsets
@@ -342,34 +348,59 @@ class Simulator:
                                 order=0)[0].reshape(grid.shape)
         scan = np.cos(grid) * rel[:, :1] + np.sin(grid) * rel[:, 1:] - h
         start = grid[np.arange(len(rel)), scan.argmax(axis=1)]
-        return self._maximise_direction(rel, phi, shape, start, start - spacing,
-                                        start + spacing)
+        return self._maximise_direction(rel, phi, shape, start - spacing, start + spacing)
 
-    def _maximise_direction(self, rel, phi, shape, a, lo, hi):
-        """Safeguarded Newton on ``f'`` in the brackets [lo, hi]; returns (a, f(a))."""
-        a, lo, hi = a.copy(), lo.copy(), hi.copy()
-        rows = np.arange(len(a))
+    def _direction_slope(self, rel, phi, shape, a):
+        """f'(a) = u_perp(a).(q - p) - h'(a - phi) of the tip distance."""
+        _, dh, _ = self.shapes.support(shape, a - phi, order=1)
+        return np.cos(a) * rel[:, 1] - np.sin(a) * rel[:, 0] - dh
+
+    def _maximise_direction(self, rel, phi, shape, lo, hi):
+        """The maximiser of f in [lo, hi] from the sign changes of f'; returns (a, f(a)).
+
+        Each pass evaluates f' at :data:`SECTIONS` + 1 points across every open bracket at once
+        and keeps the section where it changes sign, so the bracket shrinks by SECTIONS per pass
+        whatever f looks like (near a flat side f'' changes by orders of magnitude within a
+        milliradian, where Newton steps oscillate and regula falsi crawls); the answer is the
+        secant root in the last bracket. For a concave f,
+        ``f(a*) - f(a) <= |f'(a)| (hi - lo)``, which bounds the distance's error. A bracket
+        without a sign change (f not concave there: q inside a thin body) keeps its better end.
+        """
+        lo, hi = lo.copy(), hi.copy()
+        s_lo = self._direction_slope(rel, phi, shape, lo)
+        s_hi = self._direction_slope(rel, phi, shape, hi)
+        a = np.where(s_lo <= 0.0, lo, hi)
+        rows = np.flatnonzero((s_lo > 0.0) & (s_hi < 0.0))
+        fractions = np.linspace(0.0, 1.0, SECTIONS + 1)[1:-1]
         for _ in range(NEWTON_ITERATIONS):
-            _, dh, ddh = self.shapes.support(shape[rows], a[rows] - phi[rows])
-            c, s = np.cos(a[rows]), np.sin(a[rows])
-            r = rel[rows]
-            slope = c * r[:, 1] - s * r[:, 0] - dh
-            curvature = np.minimum(-(c * r[:, 0] + s * r[:, 1]) - ddh, -1e-9)
-            ahead = slope > 0.0  # the maximum lies at larger angles
-            lo[rows] = np.where(ahead, a[rows], lo[rows])
-            hi[rows] = np.where(ahead, hi[rows], a[rows])
-            newton = a[rows] - slope / curvature
-            # Not strict: at convergence the Newton point is the bracket's end it came from,
-            # and bisecting then would throw the converged value away.
-            inside = (newton >= lo[rows]) & (newton <= hi[rows])
-            new = np.where(inside, newton, 0.5 * (lo[rows] + hi[rows]))
-            moved = np.abs(new - a[rows])
-            a[rows] = new
-            # f is stationary at the maximum, so a direction within 1e-8 rad of it gives the
-            # distance to ~f'' 1e-16 m: converged.
-            rows = rows[(moved > DIRECTION_TOLERANCE) & (hi[rows] - lo[rows] > DIRECTION_TOLERANCE)]
             if not len(rows):
                 break
+            width = hi[rows] - lo[rows]
+            # The secant root is the answer once the error bound says so.
+            guess = lo[rows] + s_lo[rows] * width / (s_lo[rows] - s_hi[rows])
+            a[rows] = guess
+            bound = np.maximum(s_lo[rows], -s_hi[rows]) * width
+            open_ = (bound > DISTANCE_TOLERANCE) & (width > DIRECTION_TOLERANCE)
+            rows = rows[open_]
+            if not len(rows):
+                break
+            points = lo[rows, None] + (hi[rows] - lo[rows])[:, None] * fractions
+            k = len(fractions)
+            slopes = self._direction_slope(np.repeat(rel[rows], k, axis=0),
+                                           np.repeat(phi[rows], k), np.repeat(shape[rows], k),
+                                           points.ravel()).reshape(points.shape)
+            # First point at or past the maximum; the section before it holds the maximum.
+            j = np.argmax(slopes <= 0.0, axis=1)
+            past = np.any(slopes <= 0.0, axis=1)
+            idx = np.arange(len(rows))
+            new_lo = np.where(j > 0, points[idx, np.maximum(j - 1, 0)], lo[rows])
+            new_s_lo = np.where(j > 0, slopes[idx, np.maximum(j - 1, 0)], s_lo[rows])
+            new_hi = np.where(past, points[idx, j], hi[rows])
+            new_s_hi = np.where(past, slopes[idx, j], s_hi[rows])
+            last_lo = ~past  # every point still ascends: the maximum is in the last section
+            new_lo[last_lo] = points[idx[last_lo], -1]
+            new_s_lo[last_lo] = slopes[idx[last_lo], -1]
+            lo[rows], s_lo[rows], hi[rows], s_hi[rows] = new_lo, new_s_lo, new_hi, new_s_hi
         h = self.shapes.support(shape, a - phi, order=0)[0]
         return a, np.cos(a) * rel[:, 0] + np.sin(a) * rel[:, 1] - h
 

@@ -74,21 +74,31 @@ def polygon_mass_properties(vertices: np.ndarray) -> tuple[float, np.ndarray, fl
 
 
 def _support_table(outline: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact support value and derivative of a convex CCW polygon at the given angles.
+    """Support value and derivative of a smooth convex outline, sampled CCW, at given angles.
 
     The support vertex for direction ``a`` is the vertex between the edges whose outward normal
     angles bracket ``a``; those angles increase around a convex polygon, so a sorted search finds
-    it for every angle at once.
+    it for every angle at once. The smooth outline's support point lies between that vertex's
+    neighbours: a parabola through the three projections locates it (the vertex alone makes
+    h' a staircase, and its differences, h'', noise of the order of h'' itself).
     """
+    count = len(outline)
     edge = np.roll(outline, -1, axis=0) - outline
     normal_angle = np.unwrap(np.arctan2(-edge[:, 0], edge[:, 1]))
     start = normal_angle[0]
     wrapped = start + np.mod(angles - start, 2 * np.pi)
-    vertex = (np.searchsorted(normal_angle, wrapped) % len(outline))
-    points = outline[vertex]
-    cos_a, sin_a = np.cos(angles), np.sin(angles)
-    h = points[:, 0] * cos_a + points[:, 1] * sin_a
-    dh = -points[:, 0] * sin_a + points[:, 1] * cos_a
+    vertex = np.searchsorted(normal_angle, wrapped) % count
+    before, here, after = (outline[(vertex + k) % count] for k in (-1, 0, 1))
+    u = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    g_before, g_here, g_after = (np.sum(u * b, axis=1) for b in (before, here, after))
+    curvature = g_before - 2.0 * g_here + g_after  # <= 0 about a maximum
+    with np.errstate(divide="ignore", invalid="ignore"):
+        offset = np.where(curvature < 0.0, 0.5 * (g_before - g_after) / curvature, 0.0)
+    offset = np.clip(offset, -0.5, 0.5)
+    points = (here + offset[:, None] * 0.5 * (after - before)
+              + (offset * offset)[:, None] * 0.5 * (after - 2.0 * here + before))
+    h = np.sum(u * points, axis=1)
+    dh = -points[:, 0] * u[:, 1] + points[:, 1] * u[:, 0]
     return h, dh
 
 
@@ -177,7 +187,12 @@ class ShapeCatalog:
         dh = (d0s + f * (2.0 * c2 + 3.0 * f * c3)) * (1.0 / self._step)
         if order == 1:
             return h, dh, None
-        ddh = (2.0 * c2 + 6.0 * f * c3) * (1.0 / (self._step * self._step))
+        # h'' only steers Newton steps, which need it smooth more than exact: the cubic's own
+        # second derivative jumps between table intervals (by ~100 % on the ellipses' ends,
+        # measured), which made Newton in the tip distance fall back to bisection. The table's
+        # central differences of h', interpolated linearly, do not.
+        dd0 = self._ddh_flat.take(flat)
+        ddh = dd0 + f * (self._ddh_flat.take(flat + 1) - dd0)
         return h, dh, ddh
 
     def support_point(self, shape: np.ndarray, angle: np.ndarray, with_value: bool = False):
