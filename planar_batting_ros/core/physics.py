@@ -91,6 +91,7 @@ HALF_TURN_DIRECTIONS = 8  # first scan: the half-turn facing q, where a positive
 DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
 DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
 SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
+PROJECT_MARGIN = 1e-12  # [m] clearance a projected body is left with
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -727,9 +728,13 @@ class Simulator:
             if not len(body):
                 break
             contact = self._contact(state, t_now, body, feature, t_now[body], bat, side)
+            # A projected body lands PROJECT_MARGIN clear, so rounding cannot leave it a hair
+            # inside and send it round the passes again.
             over = np.flatnonzero(contact.gap < 0.0)
             if not len(over):
                 break
+            # The next pass only needs the pairs of the bodies this one moves.
+            again = np.isin(body, body[over])
             deepest = max(deepest, float(-contact.gap[over].min()))
             # A second contact that merely touches joins the deepest one: projecting out of one
             # alone would push the body into the other, and the passes would alternate.
@@ -746,12 +751,13 @@ class Simulator:
             if double.shape[1]:
                 self._project_double(state, body[double[0]], _take(contact, double[0]),
                                      _take(contact, double[1]))
+            body, feature = body[again], feature[again]
         return deepest
 
     def _project_single(self, state, index, contact: _Contact) -> None:
         if not len(index):
             return
-        shift = -contact.gap[:, None] * contact.normal
+        shift = (PROJECT_MARGIN - contact.gap)[:, None] * contact.normal
         state.position[index] += shift
         moved = _Contact(contact.gap, contact.normal, contact.point + shift,
                          contact.surface_velocity)
@@ -766,7 +772,7 @@ class Simulator:
     def _project_double(self, state, index, c1: _Contact, c2: _Contact) -> None:
         n1, n2 = c1.normal, c2.normal
         det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
-        g1, g2 = c1.gap, c2.gap
+        g1, g2 = c1.gap - PROJECT_MARGIN, c2.gap - PROJECT_MARGIN
         # Cramer's rule for n1.d = -g1, n2.d = -g2. Nearly opposite normals (a squeeze, where
         # the body barely fits between the features) give a large move along the wedge, the
         # way the body is squeezed out; |det| is floored so an exact squeeze stays finite.
