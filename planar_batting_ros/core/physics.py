@@ -91,6 +91,7 @@ HALF_TURN_DIRECTIONS = 8  # first scan: the half-turn facing q, where a positive
 DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
 DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
 SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
+SECANT_PASSES = 6  # regula falsi passes before the sectioning
 PROJECT_MARGIN = 1e-12  # [m] clearance a projected body is left with
 
 
@@ -359,7 +360,8 @@ class Simulator:
     def _maximise_direction(self, rel, phi, shape, lo, hi):
         """The maximiser of f in [lo, hi] from the sign changes of f'; returns (a, f(a)).
 
-        Each pass evaluates f' at :data:`SECTIONS` + 1 points across every open bracket at once
+        A few regula falsi passes settle most rows (the error bound below is the test); then
+        each pass evaluates f' at :data:`SECTIONS` + 1 points across every open bracket at once
         and keeps the section where it changes sign, so the bracket shrinks by SECTIONS per pass
         whatever f looks like (near a flat side f'' changes by orders of magnitude within a
         milliradian, where Newton steps oscillate and regula falsi crawls); the answer is the
@@ -372,6 +374,26 @@ class Simulator:
         s_hi = self._direction_slope(rel, phi, shape, hi)
         a = np.where(s_lo <= 0.0, lo, hi)
         rows = np.flatnonzero((s_lo > 0.0) & (s_hi < 0.0))
+        # Illinois regula falsi first: one evaluation per row and pass settles most rows in a
+        # few; a row is settled once its last step times its slope (about the distance's
+        # error, f being concave) is below DISTANCE_TOLERANCE.
+        last = np.zeros(len(a), dtype=np.int8)
+        previous = a.copy()
+        for _ in range(SECANT_PASSES):
+            if not len(rows):
+                break
+            width = hi[rows] - lo[rows]
+            c = lo[rows] + s_lo[rows] * width / (s_lo[rows] - s_hi[rows])
+            s_c = self._direction_slope(rel[rows], phi[rows], shape[rows], c)
+            step = np.abs(c - previous[rows])
+            previous[rows] = a[rows] = c
+            ahead = s_c > 0.0
+            up, down = rows[ahead], rows[~ahead]
+            s_hi[up] = np.where(last[up] == 1, 0.5 * s_hi[up], s_hi[up])
+            lo[up], s_lo[up], last[up] = c[ahead], s_c[ahead], 1
+            s_lo[down] = np.where(last[down] == -1, 0.5 * s_lo[down], s_lo[down])
+            hi[down], s_hi[down], last[down] = c[~ahead], s_c[~ahead], -1
+            rows = rows[(np.abs(s_c) * step > DISTANCE_TOLERANCE) & (step > DIRECTION_TOLERANCE)]
         fractions = np.linspace(0.0, 1.0, SECTIONS + 1)[1:-1]
         for _ in range(NEWTON_ITERATIONS):
             if not len(rows):
