@@ -87,7 +87,7 @@ MAX_SQUEEZE = 0.05  # [m]
 SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
 NEWTON_ITERATIONS = 12  # passes of the tip distance's search; 7 reach 1e-8 rad
 SCAN_DIRECTIONS = 16
-HALF_TURN_DIRECTIONS = 8  # first scan: the half-turn facing q, where a positive maximum lies
+HALF_TURN_DIRECTIONS = 32  # first scan: the half-turn facing q, where a positive maximum lies
 DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
 DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
 SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
@@ -341,24 +341,34 @@ class Simulator:
         return value, _unit(a)
 
     def _scan_and_maximise(self, rel, phi, shape, span, directions):
-        """Best of ``directions`` directions spread over ``span`` about the direction of q, then
-        the maximum within one spacing of it (where a concave f has it)."""
+        """f and f' at ``directions`` directions spread over ``span`` about the direction of q;
+        the maximum is then sought between the best direction and the neighbour its slope
+        points to (where a concave f has it)."""
         spacing = span / directions
         offsets = spacing * (np.arange(directions) - 0.5 * (directions - 1))
         grid = np.arctan2(rel[:, 1], rel[:, 0])[:, None] + offsets
-        h = self.shapes.support(np.repeat(shape, directions), (grid - phi[:, None]).ravel(),
-                                order=0)[0].reshape(grid.shape)
-        scan = np.cos(grid) * rel[:, :1] + np.sin(grid) * rel[:, 1:] - h
-        start = grid[np.arange(len(rel)), scan.argmax(axis=1)]
-        return self._maximise_direction(rel, phi, shape, start - spacing, start + spacing)
+        h, dh, _ = self.shapes.support(np.repeat(shape, directions),
+                                       (grid - phi[:, None]).ravel(), order=1)
+        h, dh = h.reshape(grid.shape), dh.reshape(grid.shape)
+        cos_g, sin_g = np.cos(grid), np.sin(grid)
+        value = cos_g * rel[:, :1] + sin_g * rel[:, 1:] - h
+        slope = cos_g * rel[:, 1:] - sin_g * rel[:, :1] - dh
+        rows = np.arange(len(rel))
+        best = value.argmax(axis=1)
+        # The neighbour the slope at the best direction points to (kept inside the grid).
+        other = np.clip(best + np.where(slope[rows, best] > 0.0, 1, -1), 0, directions - 1)
+        first, second = np.minimum(best, other), np.maximum(best, other)
+        return self._maximise_direction(rel, phi, shape, grid[rows, first], grid[rows, second],
+                                        slope[rows, first], slope[rows, second])
 
     def _direction_slope(self, rel, phi, shape, a):
         """f'(a) = u_perp(a).(q - p) - h'(a - phi) of the tip distance."""
         _, dh, _ = self.shapes.support(shape, a - phi, order=1)
         return np.cos(a) * rel[:, 1] - np.sin(a) * rel[:, 0] - dh
 
-    def _maximise_direction(self, rel, phi, shape, lo, hi):
-        """The maximiser of f in [lo, hi] from the sign changes of f'; returns (a, f(a)).
+    def _maximise_direction(self, rel, phi, shape, lo, hi, s_lo, s_hi):
+        """The maximiser of f in [lo, hi] (slopes s_lo, s_hi there) from the sign changes of f';
+        returns (a, f(a)).
 
         A few regula falsi passes settle most rows (the error bound below is the test); then
         each pass evaluates f' at :data:`SECTIONS` + 1 points across every open bracket at once
@@ -369,9 +379,7 @@ class Simulator:
         ``f(a*) - f(a) <= |f'(a)| (hi - lo)``, which bounds the distance's error. A bracket
         without a sign change (f not concave there: q inside a thin body) keeps its better end.
         """
-        lo, hi = lo.copy(), hi.copy()
-        s_lo = self._direction_slope(rel, phi, shape, lo)
-        s_hi = self._direction_slope(rel, phi, shape, hi)
+        lo, hi, s_lo, s_hi = lo.copy(), hi.copy(), s_lo.copy(), s_hi.copy()
         a = np.where(s_lo <= 0.0, lo, hi)
         rows = np.flatnonzero((s_lo > 0.0) & (s_hi < 0.0))
         # Illinois regula falsi first: one evaluation per row and pass settles most rows in a
