@@ -108,7 +108,7 @@ class Estimator(Node):
         stamp = conversions.to_seconds(msg.header.stamp)
         summary = self.filter.update(conversions.camera_reading(msg), stamp, self.track)
         if summary is None:
-            self.get_logger().warn(f"dropped a segment stamped {stamp:.3f} s, not after the "
+            self.get_logger().warning(f"dropped a segment stamped {stamp:.3f} s, not after the "
                                    f"last ({self.filter.dropped_count} so far)",
                                    throttle_duration_sec=5.0)
             return

@@ -100,7 +100,7 @@ class WorldSim(Node):
         command = conversions.bat_joint(msg)
         if command is None or not all(map(_finite, command)):
             self.rejected_commands += 1
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f"ignored a bat command without a finite bat_joint position "
                 f"({self.rejected_commands} so far)", throttle_duration_sec=5.0)
             return
