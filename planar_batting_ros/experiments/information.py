@@ -16,17 +16,18 @@ import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.state import BodyState
 
 
-def _endpoints(shapes, world: WorldConfig, params: np.ndarray, shape: int, times):
+def _endpoints(simulator: Simulator, world: WorldConfig, params: np.ndarray, shape: int,
+               times: np.ndarray) -> np.ndarray:
+    """Both image endpoints at ``times`` of the flight that ``params`` starts."""
     x0, y0, vx, vy, phi0, omega = params
-    g = np.asarray(world.gravity)
-    position = np.column_stack([x0 + vx * times + 0.5 * g[0] * times ** 2,
-                                y0 + vy * times + 0.5 * g[1] * times ** 2])
-    angle = phi0 + omega * times
-    u_low, u_high, _ = camera_model.project(
-        shapes, (position, angle, np.full(len(times), shape)), world.camera)
+    track = BodyState.from_arrays(x0, y0, phi0, vx, vy, omega, np.full(len(times), shape))
+    simulator.fly(track, times)  # the simulator's own flight, to each time at once
+    u_low, u_high, _ = camera_model.project(simulator.shapes, track, world.camera)
     return np.concatenate([u_low, u_high])
 
 
@@ -40,13 +41,14 @@ def flight_position_bound(world: WorldConfig, shapes: ShapeCatalog, initial: np.
     times = np.arange(0.0, duration + 1e-9, 1.0 / world.camera.rate)
     params = np.array([initial[0], initial[1], initial[3], initial[4], initial[2], initial[5]])
     shape = int(initial[6])
+    simulator = Simulator(world, shapes)
     step = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
     jacobian = np.empty((2 * len(times), 6))
     for k in range(6):
         delta = np.zeros(6)
         delta[k] = step[k]
-        jacobian[:, k] = (_endpoints(shapes, world, params + delta, shape, times)
-                          - _endpoints(shapes, world, params - delta, shape, times)) / (
+        jacobian[:, k] = (_endpoints(simulator, world, params + delta, shape, times)
+                          - _endpoints(simulator, world, params - delta, shape, times)) / (
                               2 * step[k])
     information = jacobian.T @ jacobian / sigma ** 2
     covariance = np.linalg.pinv(information)
