@@ -230,6 +230,11 @@ class ParticleFilter:
         if not valid:
             return self._summarise(stamp, measured=False)
         log_likelihood = self._log_likelihood(reading)
+        if not np.isfinite(log_likelihood.max()):
+            # Impossible under every particle (only without a likelihood floor): a reading
+            # that would wipe the set out is treated as bad data.
+            self.rejected_count += 1
+            return self._summarise(stamp, measured=False)
         prior = self.log_weights - self.log_weights.max()
         prior -= math.log(np.exp(prior).sum())
         injected = self._track_recovery(log_mean_exp(prior + log_likelihood) + math.log(len(prior)))

@@ -195,3 +195,14 @@ def test_the_filters_projection_is_exact_to_well_below_the_noise():
     exact = camera_model.project(SHAPES, pf.particles, WORLD.camera, iterations=10)
     for a, b in zip(fast[:2], exact[:2]):
         assert np.nanmax(np.abs(a - b)) < 1e-3 * WORLD.camera.noise_stddev
+
+
+def test_a_reading_impossible_for_every_particle_is_rejected_without_a_floor():
+    pf = make_filter(likelihood_floor=0.0)
+    track = still_bat()
+    pf.update(None, 0.02, track)
+    # All drained (so they only fly) and behind the camera: none can show a visible segment.
+    pf.particles.position[:] = (WORLD.camera.center[0] - 1.0, WORLD.drain_height - 50.0)
+    belief = pf.update(reading_of(FLYING), 0.04, track)
+    assert not belief.measured and belief.rejected_count == 1
+    assert np.all(np.isfinite(pf.log_weights))
