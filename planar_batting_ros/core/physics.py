@@ -88,6 +88,7 @@ SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
 NEWTON_ITERATIONS = 12  # passes of the tip distance's search; 7 reach 1e-8 rad
 SCAN_DIRECTIONS = 16
 HALF_TURN_DIRECTIONS = 32  # first scan: the half-turn facing q, where a positive maximum lies
+HALF_TURN_DEPTH = 0.05  # [m] overlaps deeper than this search the whole turn
 DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
 DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
 SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
@@ -322,19 +323,20 @@ class Simulator:
         where it is positive (a minimum of sinusoids, each concave where positive), but it can
         have a second, negative local maximum on the far side of a thin body. Where q lies
         outside the body the maximiser is within 90 degrees of the direction of q from the
-        centre of mass (``u.(q - p) = h + dist > 0``): a scan of
-        :data:`HALF_TURN_DIRECTIONS` directions over that half-turn picks the maximum's basin and
-        Newton's method on ``f'`` (``f'' = -(dist + radius of curvature)``), safeguarded by
-        bisection within one spacing, converges in it; a positive result is then the global
-        maximum. The rows that end negative (q inside, or another basin) are redone from a scan
-        of :data:`SCAN_DIRECTIONS` over the whole turn. Either way the direction converges to
-        :data:`DIRECTION_TOLERANCE` (f is stationary there, so the distance is exact to
-        rounding) and the gap is smooth in time: a fixed, unconverged Newton iteration made it
-        jump by millimetres between nearby times, which made the root search crawl.
+        centre of mass (``u.(q - p) = h + dist > 0``), and so it is for overlaps shallower than
+        :data:`HALF_TURN_DEPTH`: a scan of :data:`HALF_TURN_DIRECTIONS` directions over that
+        half-turn picks the maximum's basin, and :meth:`_maximise_direction` finds it there.
+        Deeper overlaps are redone from a scan of :data:`SCAN_DIRECTIONS` over the whole turn.
+        The distance comes out exact to :data:`DISTANCE_TOLERANCE`, so the gap is smooth in
+        time: a fixed, unconverged Newton iteration made it jump by millimetres between nearby
+        times, which made the root search crawl.
         """
         rel = q - p
         a, value = self._scan_and_maximise(rel, phi, shape, np.pi, HALF_TURN_DIRECTIONS)
-        redo = np.flatnonzero(value < 0.0)
+        # Overlaps shallower than the body's inner support radius (every h >= 0.33 m here)
+        # still have u.(q - p) = h + dist > 0, so their maximiser is in the half-turn too:
+        # only deep ones need the whole turn (resting bodies sit a rounding error either side).
+        redo = np.flatnonzero(value < -HALF_TURN_DEPTH)
         if len(redo):
             a[redo], value[redo] = self._scan_and_maximise(rel[redo], phi[redo], shape[redo],
                                                            2 * np.pi, SCAN_DIRECTIONS)

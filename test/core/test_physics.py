@@ -304,3 +304,30 @@ def test_the_world_step_benchmark_runs_at_tiny_size():
     assert all(r.vector_rate > 0 and r.loop_rate > 0 and np.isfinite(r.ratio) for r in rows)
     table = world_step.format_table(rows)
     assert len(table.splitlines()) == 4 and "ratio" in table
+
+
+def test_distance_from_a_bat_end_matches_the_dense_outline():
+    """The tip distance (a 1-D maximisation) is the signed distance to the true outline, for
+    points outside and for shallow overlaps (the resting contacts at the bat's ends)."""
+    sim = Simulator(WorldConfig(), ShapeCatalog())
+    rng = np.random.default_rng(12)
+    n = 600
+    shape = rng.integers(0, len(sim.shapes), n)
+    phi = rng.uniform(-np.pi, np.pi, n)
+    p = rng.uniform(-2.0, 2.0, (n, 2))
+    c, s = np.cos(phi), np.sin(phi)
+    # A point at a chosen signed distance along the outward normal of a random boundary point.
+    normal = rng.uniform(-np.pi, np.pi, n)
+    local_normal = normal - phi
+    wanted = rng.uniform(-0.04, 1.0, n)
+    local = (sim.shapes.support_point(shape, local_normal)
+             + wanted[:, None] * np.stack([np.cos(local_normal), np.sin(local_normal)], 1))
+    q = p + np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], 1)
+    got, _ = sim._point_distance(q, p, phi, shape)
+    # Along the normal, the nearest point of a convex outline is where we started.
+    assert np.allclose(got, wanted, atol=2e-6)
+    # And against brute force over the outline's 8192 vertices (whose spacing makes the
+    # vertex distance too coarse within a few cm of the outline).
+    nearest = np.sqrt(((sim.shapes.outlines[shape] - local[:, None, :]) ** 2).sum(-1)).min(1)
+    far = wanted > 0.05
+    assert np.allclose(got[far], nearest[far], atol=2e-6)
