@@ -132,6 +132,12 @@ def summary(records: list[ServeRecord]) -> dict:
         "shape identified within 3 s (first serves)": _fraction(
             [r.shape_time <= 3.0 for r in firsts]),
         "median time to identify the shape [s]": _median([r.shape_time for r in records]),
+        # Silhouettes barely tell the shapes apart; bounces should (the paper, Sec. VII).
+        "shape identified within 3 s of the first impact (serves with one)": _fraction(
+            [r.shape_time <= r.first_impact + 3.0 for r in records
+             if math.isfinite(r.first_impact)]),
+        "shape identified before the serve ends": _fraction(
+            [math.isfinite(r.shape_time) for r in records]),
         "serves with 2 s of flight": len(flights),
         "median best-particle error after 2 s of flight [m]": _median(
             [r.flight_error for r in flights]),
