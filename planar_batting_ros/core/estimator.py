@@ -240,8 +240,8 @@ class ParticleFilter:
         injected = self._track_recovery(log_mean_exp(prior + log_likelihood) + math.log(len(prior)))
         self.log_weights = prior + log_likelihood
         self.log_weights -= self.log_weights.max()
-        belief = self._summarise(stamp)
         weights = self.weights
+        belief = self._summarise(stamp, weights=weights)
         if injected or belief.effective_sample_size < self.config.resample_threshold * len(
                 weights):
             self._resample_set(weights, injected, reading, track.state_at(stamp)[0])
@@ -276,8 +276,8 @@ class ParticleFilter:
 
     # -- summaries --------------------------------------------------------------------------
 
-    def _summarise(self, stamp: float, measured: bool = True) -> Belief:
-        weights = self.weights
+    def _summarise(self, stamp: float, measured: bool = True, weights=None) -> Belief:
+        weights = self.weights if weights is None else weights
         p = self.particles
         best = int(np.argmax(weights))
         position_mean = weights @ p.position
