@@ -22,7 +22,8 @@ import yaml
 from planar_batting_ros.errors import ConfigError
 
 
-def _require(ok: bool, key: str, allowed: str, value) -> None:
+def require(ok: bool, key: str, allowed: str, value) -> None:
+    """Raise :class:`ConfigError` naming ``key`` and what is allowed unless ``ok``."""
     if not ok:
         raise ConfigError(f"{key} must be {allowed}, got {value!r}")
 
@@ -56,13 +57,13 @@ class BatConfig:
     acceleration_limit: float = 4.0  # [rad/s^2]
 
     def validate(self, prefix: str = "bat") -> None:
-        _require(self.length > 0, f"{prefix}.length", "> 0 [m]", self.length)
-        _require(-math.pi / 2 < self.angle_min < self.angle_max < math.pi / 2,
+        require(self.length > 0, f"{prefix}.length", "> 0 [m]", self.length)
+        require(-math.pi / 2 < self.angle_min < self.angle_max < math.pi / 2,
                  f"{prefix}.angle_min/angle_max", "-pi/2 < angle_min < angle_max < pi/2 [rad]",
                  (self.angle_min, self.angle_max))
-        _require(self.velocity_limit > 0, f"{prefix}.velocity_limit", "> 0 [rad/s]",
+        require(self.velocity_limit > 0, f"{prefix}.velocity_limit", "> 0 [rad/s]",
                  self.velocity_limit)
-        _require(self.acceleration_limit > 0, f"{prefix}.acceleration_limit", "> 0 [rad/s^2]",
+        require(self.acceleration_limit > 0, f"{prefix}.acceleration_limit", "> 0 [rad/s^2]",
                  self.acceleration_limit)
 
 
@@ -73,8 +74,8 @@ class GoalConfig:
     deltas: tuple[float, ...] = tuple(round(0.07 + 0.01 * i, 2) for i in range(9))
 
     def validate(self, prefix: str = "goal") -> None:
-        _require(self.radius > 0, f"{prefix}.radius", "> 0 [m]", self.radius)
-        _require(len(self.deltas) > 0 and all(d > 0 for d in self.deltas), f"{prefix}.deltas",
+        require(self.radius > 0, f"{prefix}.radius", "> 0 [m]", self.radius)
+        require(len(self.deltas) > 0 and all(d > 0 for d in self.deltas), f"{prefix}.deltas",
                  "a non-empty list of distances > 0 [m]", self.deltas)
 
 
@@ -89,11 +90,11 @@ class CameraConfig:
     rate: float = 50.0  # [Hz]
 
     def validate(self, prefix: str = "camera") -> None:
-        _require(self.focal_length > 0, f"{prefix}.focal_length", "> 0", self.focal_length)
-        _require(self.screen_half_width > 0, f"{prefix}.screen_half_width", "> 0",
+        require(self.focal_length > 0, f"{prefix}.focal_length", "> 0", self.focal_length)
+        require(self.screen_half_width > 0, f"{prefix}.screen_half_width", "> 0",
                  self.screen_half_width)
-        _require(self.noise_stddev >= 0, f"{prefix}.noise_stddev", ">= 0", self.noise_stddev)
-        _require(0 < self.rate <= 1000, f"{prefix}.rate", "in (0, 1000] [Hz]", self.rate)
+        require(self.noise_stddev >= 0, f"{prefix}.noise_stddev", ">= 0", self.noise_stddev)
+        require(0 < self.rate <= 1000, f"{prefix}.rate", "in (0, 1000] [Hz]", self.rate)
 
 
 @dataclass(frozen=True)
@@ -108,10 +109,10 @@ class ServeConfig:
 
     def validate(self, prefix: str = "serve") -> None:
         for key, (lo, hi) in (("x_range", self.x_range), ("y_range", self.y_range)):
-            _require(lo <= hi, f"{prefix}.{key}", "[low, high] with low <= high", (lo, hi))
-        _require(self.speed_range >= 0, f"{prefix}.speed_range", ">= 0 [m/s]", self.speed_range)
-        _require(self.spin_range >= 0, f"{prefix}.spin_range", ">= 0 [rad/s]", self.spin_range)
-        _require(self.delay_after_drain >= 0, f"{prefix}.delay_after_drain", ">= 0 [s]",
+            require(lo <= hi, f"{prefix}.{key}", "[low, high] with low <= high", (lo, hi))
+        require(self.speed_range >= 0, f"{prefix}.speed_range", ">= 0 [m/s]", self.speed_range)
+        require(self.spin_range >= 0, f"{prefix}.spin_range", ">= 0 [rad/s]", self.spin_range)
+        require(self.delay_after_drain >= 0, f"{prefix}.delay_after_drain", ">= 0 [s]",
                  self.delay_after_drain)
 
 
@@ -140,19 +141,26 @@ class WorldConfig:
     serve: ServeConfig = field(default_factory=ServeConfig)
     trial_duration: float = 200.0  # [s]
 
+    def table_box(self) -> tuple[float, float, float, float]:
+        """(x_low, x_high, y_low, y_high) of the table: the walls' extent, from the drain
+        height up [m]."""
+        xs = [p[0] for w in self.walls for p in (w.start, w.end)]
+        ys = [p[1] for w in self.walls for p in (w.start, w.end)]
+        return min(xs), max(xs), self.drain_height, max(ys)
+
     def validate(self) -> WorldConfig:
-        _require(0 <= self.restitution <= 1, "restitution", "in [0, 1]", self.restitution)
-        _require(-1 <= self.tangential_restitution <= 1, "tangential_restitution", "in [-1, 1]",
+        require(0 <= self.restitution <= 1, "restitution", "in [0, 1]", self.restitution)
+        require(-1 <= self.tangential_restitution <= 1, "tangential_restitution", "in [-1, 1]",
                  self.tangential_restitution)
-        _require(self.friction >= 0, "friction", ">= 0", self.friction)
-        _require(self.impulse_noise_stddev >= 0, "impulse_noise_stddev", ">= 0 [N s]",
+        require(self.friction >= 0, "friction", ">= 0", self.friction)
+        require(self.impulse_noise_stddev >= 0, "impulse_noise_stddev", ">= 0 [N s]",
                  self.impulse_noise_stddev)
-        _require(self.resting_speed >= 0, "resting_speed", ">= 0 [m/s]", self.resting_speed)
-        _require(self.density > 0, "density", "> 0 [kg/m^2]", self.density)
-        _require(self.trial_duration > 0, "trial_duration", "> 0 [s]", self.trial_duration)
-        _require(len(self.walls) > 0, "walls", "a non-empty list", self.walls)
+        require(self.resting_speed >= 0, "resting_speed", ">= 0 [m/s]", self.resting_speed)
+        require(self.density > 0, "density", "> 0 [kg/m^2]", self.density)
+        require(self.trial_duration > 0, "trial_duration", "> 0 [s]", self.trial_duration)
+        require(len(self.walls) > 0, "walls", "a non-empty list", self.walls)
         for i, wall in enumerate(self.walls):
-            _require(wall.start != wall.end, f"walls[{i}]", "a segment with start != end",
+            require(wall.start != wall.end, f"walls[{i}]", "a segment with start != end",
                      wall.start)
         self.bat.validate()
         self.goal.validate()

@@ -48,7 +48,7 @@ import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
-from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.config import WorldConfig, require
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import (
@@ -59,16 +59,10 @@ from planar_batting_ros.core.resampling import (
 )
 from planar_batting_ros.core.sampling import draw_clear, sample_free_space
 from planar_batting_ros.core.state import BodyState
-from planar_batting_ros.errors import ConfigError
 
 PROJECTION_ITERATIONS = 1
 # Regularises Sigma in Eq. (11) so a collapsed set gives a finite entropy [m^2].
 ENTROPY_EPSILON = 1e-6
-
-
-def _require(ok: bool, key: str, allowed: str, value) -> None:
-    if not ok:
-        raise ConfigError(f"{key} must be {allowed}, got {value!r}")
 
 
 # Each numeric parameter: (description with units, lowest, highest allowed value). The node
@@ -128,16 +122,16 @@ class EstimatorConfig:
         for key, (_, low, high) in PARAMETERS.items():
             value = getattr(self, key)
             kind = int if isinstance(low, int) else float
-            _require(isinstance(value, (int, float)) and not isinstance(value, bool)
+            require(isinstance(value, (int, float)) and not isinstance(value, bool)
                      and (kind is float or isinstance(value, int)) and low <= value <= high,
                      key, f"{'an integer' if kind is int else 'a number'} in [{low}, {high}]",
                      value)
-        _require(self.resampling in SCHEMES, "resampling", f"one of {sorted(SCHEMES)}",
+        require(self.resampling in SCHEMES, "resampling", f"one of {sorted(SCHEMES)}",
                  self.resampling)
-        _require(len(self.roughening_floor) == 6 and min(self.roughening_floor) >= 0,
+        require(len(self.roughening_floor) == 6 and min(self.roughening_floor) >= 0,
                  "roughening_floor", "six values >= 0 (x, y, phi, vx, vy, omega)",
                  self.roughening_floor)
-        _require(self.recovery_slow_rate < self.recovery_fast_rate, "recovery_slow_rate",
+        require(self.recovery_slow_rate < self.recovery_fast_rate, "recovery_slow_rate",
                  "below recovery_fast_rate", self.recovery_slow_rate)
         return self
 
@@ -362,8 +356,7 @@ class ParticleFilter:
                                      cfg.prior_speed, cfg.prior_spin)
         centre = 0.5 * (float(reading.u_min) + float(reading.u_max))
         spread = cam.noise_stddev / math.sqrt(2.0)
-        x_lo = min(p[0] for w in self.world.walls for p in (w.start, w.end))
-        x_hi = max(p[0] for w in self.world.walls for p in (w.start, w.end))
+        x_lo, x_hi, y_lo, y_hi = self.world.table_box()
         shapes = len(self.shapes)
 
         def draw(n: int) -> BodyState:
@@ -380,18 +373,14 @@ class ParticleFilter:
         def draw_on_table(n: int) -> BodyState:
             state = draw(n)
             for _ in range(20):
-                outside = np.flatnonzero((state.position[:, 1] < self.world.drain_height)
-                                         | (state.position[:, 1] > _ceiling(self.world)))
+                outside = np.flatnonzero((state.position[:, 1] < y_lo)
+                                         | (state.position[:, 1] > y_hi))
                 if not len(outside):
                     break
                 state.put(outside, draw(len(outside)))
             return state
 
         return draw_clear(self.simulator, count, bat_angle, draw_on_table)
-
-
-def _ceiling(world: WorldConfig) -> float:
-    return max(p[1] for w in world.walls for p in (w.start, w.end))
 
 
 def _camera_with_noise(world: WorldConfig, stddev: float):

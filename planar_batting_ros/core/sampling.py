@@ -51,11 +51,7 @@ def sample_free_space(simulator: Simulator, count: int, bat_angle: float,
     overlap a wall or the bat are re-drawn. Velocities are uniform in [-speed, speed] per
     component [m/s], spins in [-spin, spin] [rad/s]; shapes uniform unless weighted.
     """
-    walls = simulator.config.walls
-    xs = [p[0] for w in walls for p in (w.start, w.end)]
-    ys = [p[1] for w in walls for p in (w.start, w.end)]
-    x_lo, x_hi = min(xs), max(xs)
-    y_lo, y_hi = simulator.config.drain_height, max(ys)
+    x_lo, x_hi, y_lo, y_hi = simulator.config.table_box()
     shapes = len(simulator.shapes)
 
     def draw(n: int) -> BodyState:

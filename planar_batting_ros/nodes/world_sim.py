@@ -18,6 +18,7 @@ On hardware this node is replaced by the arm driver, which honours the same cont
 
 from __future__ import annotations
 
+import math
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -98,7 +99,7 @@ class WorldSim(Node):
 
     def _on_command(self, msg: JointState) -> None:
         command = conversions.bat_joint(msg)
-        if command is None or not all(map(_finite, command)):
+        if command is None or not all(map(math.isfinite, command)):
             self.rejected_commands += 1
             self.get_logger().warning(
                 f"ignored a bat command without a finite bat_joint position "
@@ -146,10 +147,6 @@ class WorldSim(Node):
             return
         self.object_pub.publish(conversions.object_state(row, now, rig.in_play))
         self.pose_pub.publish(conversions.pose_stamped(row, now))
-
-
-def _finite(value: float) -> bool:
-    return value == value and abs(value) != float("inf")
 
 
 def main(args=None):
