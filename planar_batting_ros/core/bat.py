@@ -55,6 +55,14 @@ class BatMotion:
         c3 = (-2 * d + (self.rate0 + self.rate1) * T) / T ** 3
         return self.theta0, self.rate0, c2, c3
 
+    def coefficient_table(self, count: int) -> np.ndarray:
+        """(count, 4) rows (c0, c1, c2, c3) of ``theta(s) = c0 + c1 s + c2 s^2 + c3 s^3``, one
+        per body (a shared bat repeated), as compiled kernels take the motion."""
+        coefficients = self._coefficients()
+        if not any(np.ndim(c) for c in coefficients):
+            return np.tile(np.array(coefficients, dtype=float), (count, 1))
+        return np.column_stack(np.broadcast_arrays(*coefficients)).astype(float)
+
     def angle(self, s):
         c0, c1, c2, c3 = self._coefficients()
         return c0 + s * (c1 + s * (c2 + s * c3))

@@ -67,16 +67,16 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.special import log_ndtr
 
 from planar_batting_ros.core.config import CameraConfig
-from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.shapes import ShapeCatalog, support_at
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.errors import PlanarBattingError
 
 NEWTON_ITERATIONS = 3
 DEFAULT_FLOOR = 1e-3
-BLOCK_SIZE = 4096
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -106,14 +106,15 @@ def _pose_arrays(bodies):
 
 
 def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
-            iterations: int = NEWTON_ITERATIONS, block_size: int = BLOCK_SIZE):
+            iterations: int = NEWTON_ITERATIONS):
     """Exact screen images of N convex bodies: the screen coordinates of their tangent rays.
 
     Newton's method runs in ``delta = b - b_c``, the bearing relative to the centre of mass's
     ``b_c``: ``F_s = -s rho sin(delta) + h``, ``F_s' = -s rho cos(delta) + h'`` (``rho = |x - c|``),
-    started at ``sin(delta) = s r / rho`` without trigonometry. The last evaluation reads ``u``
-    off the support point ``x + s (h n(b) - h' d(b))`` itself, which lies on the tangent ray up to
-    a second-order error, instead of taking one more step and ``tan``.
+    started on the circumscribed circle's tangent ``sin(delta) = s r / rho``. The last
+    evaluation reads ``u`` off the support point ``x + s (h n(b) - h' d(b))`` itself, which lies
+    on the tangent ray up to a second-order error, instead of taking one more step and ``tan``.
+    Compiled (numba), one body at a time.
 
     Parameters
     ----------
@@ -130,51 +131,53 @@ def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
     in_front : (N,) bool ndarray, the whole body is in front of the camera (``x - c_x > r``)
     """
     position, angle, shape = _pose_arrays(bodies)
-    u_low, u_high = np.empty(len(angle)), np.empty(len(angle))
-    in_front = np.empty(len(angle), dtype=bool)
-    # Blocks keep the temporaries small enough to be recycled by the allocator rather than
-    # mapped afresh (and page-faulted) on every call: about 3x faster for large N.
-    for start in range(0, len(angle), block_size):
-        block = slice(start, start + block_size)
-        u_low[block], u_high[block], in_front[block] = _project_block(
-            shapes, position[block], angle[block], shape[block], camera, iterations)
+    return _project_many(*shapes.tables, shapes.radius, float(camera.center[0]),
+                         float(camera.center[1]), float(camera.focal_length),
+                         np.ascontiguousarray(position, dtype=float),
+                         np.ascontiguousarray(angle, dtype=float),
+                         np.ascontiguousarray(shape, dtype=np.intp), int(iterations))
+
+
+@njit(cache=True)
+def _project_many(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                  iterations):
+    count = len(angle)
+    u_low, u_high = np.empty(count), np.empty(count)
+    in_front = np.empty(count, dtype=np.bool_)
+    for i in range(count):
+        rx, ry = position[i, 0] - cx, position[i, 1] - cy
+        r = radius[shape[i]]
+        in_front[i] = rx > r
+        if not in_front[i]:
+            u_low[i] = u_high[i] = np.nan
+            continue
+        rho = math.hypot(rx, ry)
+        ratio = r / rho
+        for sign in (1.0, -1.0):  # the upper tangent, then the lower
+            # Body-frame direction of the tangent's outward normal, less delta.
+            base = math.atan2(ry, rx) + sign * (0.5 * math.pi) - angle[i]
+            sin_d, cos_d = sign * ratio, math.sqrt(1.0 - ratio * ratio)
+            delta = sign * math.asin(ratio)
+            # The root lies between the centre's bearing (F = h > 0) and the start (F <= 0);
+            # Newton's iterates are kept in that bracket, which matters only for a body close
+            # to the camera.
+            low, high = min(delta, 0.0), max(delta, 0.0)
+            for _ in range(iterations):
+                _, _, h, dh = support_at(h_flat, dh_flat, step, shape[i], base + delta)
+                delta -= (h - sign * rho * sin_d) / (dh - sign * rho * cos_d)
+                delta = min(max(delta, low), high)
+                sin_d, cos_d = math.sin(delta), math.cos(delta)
+            _, _, h, dh = support_at(h_flat, dh_flat, step, shape[i], base + delta)
+            # The support point relative to the camera, in the frame (e_c, e_c_perp) of the
+            # centre's bearing, and then u = f tan(b_c + beta) with tan(beta) = across / along.
+            along = rho - sign * (h * sin_d + dh * cos_d)
+            across = sign * (h * cos_d - dh * sin_d)
+            u = focal * (ry * along + rx * across) / (rx * along - ry * across)
+            if sign > 0.0:
+                u_high[i] = u
+            else:
+                u_low[i] = u
     return u_low, u_high, in_front
-
-
-def _project_block(shapes, position, angle, shape, camera, iterations):
-    rx = position[:, 0] - camera.center[0]
-    ry = position[:, 1] - camera.center[1]
-    radius = shapes.radius[shape]
-    in_front = rx > radius
-    # A body not in front is replaced by a stand-in that is, so that Newton's method stays
-    # well posed for every body; its result is discarded below.
-    rx = np.where(in_front, rx, 2.0 * radius + 1.0)
-    rho = np.hypot(rx, ry)
-    ratio = radius / rho
-    sign = np.array([[1.0], [-1.0]])  # row 0: upper tangent, row 1: lower tangent
-    # Body-frame direction of the tangent's outward normal, less delta.
-    base = np.arctan2(ry, rx) + sign * (0.5 * math.pi) - angle  # (2, N)
-    sin_d = sign * ratio  # the circumscribed circle's tangents: delta = +-asin(r / rho)
-    cos_d = np.sqrt(1.0 - ratio * ratio)
-    delta = sign * np.arcsin(ratio)
-    # The root lies between the centre's bearing (F = h > 0) and the start (F <= 0); Newton's
-    # iterates are kept in that bracket, which matters only for a body close to the camera.
-    bracket_low, bracket_high = np.minimum(delta, 0.0), np.maximum(delta, 0.0)
-    shape2 = np.broadcast_to(shape, base.shape)
-    s_rho = sign * rho
-    for _ in range(iterations):
-        h, dh, _ = shapes.support(shape2, base + delta, order=1)
-        delta -= (h - s_rho * sin_d) / (dh - s_rho * cos_d)
-        np.clip(delta, bracket_low, bracket_high, out=delta)
-        sin_d, cos_d = np.sin(delta), np.cos(delta)
-    h, dh, _ = shapes.support(shape2, base + delta, order=1)
-    # The support point relative to the camera, in the frame (e_c, e_c_perp) of the centre's
-    # bearing, and then u = f tan(b_c + beta) with tan(beta) = across / along.
-    along = rho - sign * (h * sin_d + dh * cos_d)
-    across = sign * (h * cos_d - dh * sin_d)
-    u = camera.focal_length * (ry * along + rx * across) / (rx * along - ry * across)
-    u[:, ~in_front] = np.nan
-    return u[1], u[0], in_front
 
 
 def observe(u_low, u_high, in_front, camera: CameraConfig,

@@ -17,7 +17,7 @@ waited for:
    refined by the Illinois method to ~1e-12 s. Walls are half-planes (their open ends lie where
    bodies have already drained); the bat is a segment through the joint at the origin, so its
    gap is the distance to its face where the body's support point lies along it, and the
-   distance to the nearer tip (maximised over directions by Newton's method) where it does not.
+   distance to the nearer tip (:meth:`ShapeCatalog.point_distance`) where it does not.
 3. *Impact.* At the earliest contact of each body the Chatterjee-Ruina impulse of
    :mod:`planar_batting_ros.core.impact` is applied with the relative velocity of the contact
    points (the bat's contact point moves at ``theta_dot x r``), plus the Eq. (6) noise; then
@@ -54,8 +54,8 @@ Jams (a body wedged between the bat's tip and the right wall, or in the corner b
 
 The bat's gap is the signed distance to a segment: the larger of the face's value and the
 distance to the nearer tip (over the directions that see that end). The tip distance is a 1-D
-maximisation, solved by a coarse scan and safeguarded Newton to 1e-8 rad, so gaps are smooth in
-time and the contact-time search (Illinois, to ``ROOT_TOLERANCE``) converges in a few steps.
+maximisation, solved by a coarse scan and safeguarded regula falsi to 1e-13 m, so gaps are smooth
+in time and the contact-time search (Illinois, to ``ROOT_TOLERANCE``) converges in a few steps.
 
 A body whose centre of mass is below ``drain_height`` has left the table: it only flies.
 """
@@ -68,31 +68,21 @@ import numpy as np
 
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.contact_geometry import first_contacts, pair_contacts
 from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
 GRAZE_TOLERANCE = 1e-4  # deepest overlap a contact may reach unseen between two samples [m]
-TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
-ROOT_TOLERANCE = 1e-11  # contact times are refined until the gap is this small [m]
 # The radius of curvature entering the dip bound for a spinning body. Flat-sided shapes have
 # larger radii on thin arcs, where a rare missed graze is caught by the end-of-step projection.
 CURVATURE_RADIUS_BOUND = 2.0  # [m]
 MAX_SAMPLES = 32
-ROOT_ITERATIONS = 30
 PLASTIC_AFTER = 4
 PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
 MAX_SQUEEZE = 0.05  # [m]
 SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
-NEWTON_ITERATIONS = 12  # passes of the tip distance's search; 7 reach 1e-8 rad
-SCAN_DIRECTIONS = 16
-HALF_TURN_DIRECTIONS = 32  # first scan: the half-turn facing q, where a positive maximum lies
-HALF_TURN_DEPTH = 0.05  # [m] overlaps deeper than this search the whole turn
-DIRECTION_TOLERANCE = 1e-8  # [rad] convergence of the tip distance's direction
-DISTANCE_TOLERANCE = 1e-13  # [m] ... or of the distance itself
-SECTIONS = 16  # the tip distance's bracket shrinks by this factor per pass
-SECANT_PASSES = 6  # regula falsi passes before the sectioning
 PROJECT_MARGIN = 1e-12  # [m] clearance a projected body is left with
 
 
@@ -170,6 +160,10 @@ class Simulator:
         self._wall_support_angle = np.arctan2(-self._wall_normal[:, 1], -self._wall_normal[:, 0])
         self.bat_feature = len(config.walls)
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
+        self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
+                          self._wall_offset, self._wall_support_angle, self.bat_feature,
+                          float(config.bat.length), shapes.radius, float(self.gravity[0]),
+                          float(self.gravity[1]))
 
     # -- flight -----------------------------------------------------------------------------
 
@@ -239,203 +233,14 @@ class Simulator:
         Each body's state is the one at its own time ``t_now[body]``; flight carries it to s.
         With ``full=False`` only the gap is meaningful (the root search needs nothing else).
         """
-        tau = s - t_now[body]
-        p = (state.position[body] + state.velocity[body] * tau[:, None]
-             + 0.5 * self.gravity * (tau * tau)[:, None])
-        phi = state.angle[body] + state.angular_velocity[body] * tau
-        shape = state.shape[body]
-        count = len(body)
-        gap = np.empty(count)
-        normal = np.empty((count, 2))
-        point = np.empty((count, 2))
-        surface_velocity = np.zeros((count, 2))
+        return _Contact(*pair_contacts(self._geometry, self._bodies(state, t_now, bat, side),
+                                       body, feature, np.asarray(s, dtype=float), full))
 
-        wall = np.flatnonzero(feature < self.bat_feature)
-        if len(wall):
-            f = feature[wall]
-            angle = self._wall_support_angle[f]
-            if full:
-                local, h = self.shapes.support_point(shape[wall], angle - phi[wall], True)
-                normal[wall] = self._wall_normal[f]
-                point[wall] = p[wall] + _rotate(local, phi[wall])
-            else:
-                h = self.shapes.support(shape[wall], angle - phi[wall], order=0)[0]
-            gap[wall] = _dot(self._wall_normal[f], p[wall]) - self._wall_offset[f] - h
-
-        on_bat = np.flatnonzero(feature == self.bat_feature)
-        if len(on_bat):
-            self._bat_contact(on_bat, p[on_bat], phi[on_bat], shape[on_bat], s[on_bat],
-                              bat.take(body[on_bat]) if np.ndim(bat.theta0) else bat,
-                              side[body[on_bat]], gap, normal, point, surface_velocity)
-        return _Contact(gap, normal, point, surface_velocity)
-
-    def _bat_contact(self, rows, p, phi, shape, s, bat, side, gap, normal, point, surface_vel):
-        """Fill the bat pairs ``rows``: the face where the support point lies along the bat,
-        else the nearer tip."""
-        length = self.config.bat.length
-        theta = bat.angle(s)
-        along = _unit(theta)
-        face_normal = side[:, None] * _perp(along)
-        support_angle = theta - side * (np.pi / 2)
-        local, h = self.shapes.support_point(shape, support_angle - phi, with_value=True)
-        face_point = p + _rotate(local, phi)
-        reach = _dot(face_point, along)
-        face_gap = _dot(face_normal, p) - h
-        on_face = (reach >= 0.0) & (reach <= length)
-
-        g = face_gap
-        n = face_normal
-        c = face_point
-        # The signed distance to the segment is the larger of the face's value and the tip's
-        # distance (taken over the directions that see that end of the segment). Off the face
-        # the tip wins; on it, only an overlap needs the tip too: a body straddling the bat's
-        # line beyond its end can have its deepest point within the segment's reach while the
-        # segment does not touch it (a tilted ellipse), and the face's value alone then jumps.
-        # Only a body whose bounding circle reaches past an end of the bat can straddle it.
-        centre_reach = _dot(p, along)
-        radius = self.shapes.radius[shape]
-        near_end = (centre_reach < radius) | (centre_reach > length - radius)
-        tips = np.flatnonzero(~on_face | ((face_gap < 0.0) & near_end))
-        if len(tips):
-            far = reach[tips] > 0.5 * length
-            tip = np.where(far[:, None], length * along[tips], 0.0)
-            tip_gap, direction = self._point_distance(tip, p[tips], phi[tips], shape[tips])
-            sees = np.where(far, 1.0, -1.0) * _dot(direction, along[tips]) <= 0.0
-            better = sees & (tip_gap > face_gap[tips])
-            tips, tip, tip_gap, direction = (tips[better], tip[better], tip_gap[better],
-                                             direction[better])
-            g = g.copy()
-            n = n.copy()
-            c = c.copy()
-            g[tips] = tip_gap
-            n[tips] = -direction
-            c[tips] = tip
-        gap[rows] = g
-        normal[rows] = n
-        point[rows] = c
-        surface_vel[rows] = bat.rate(s)[..., None] * _perp(c)
-
-    def _point_distance(self, q, p, phi, shape):
-        """Signed distance from points q to the bodies, and the maximising direction.
-
-        ``dist(q, body) = max_a f(a)``, ``f(a) = u(a).(q - p) - h(a - phi)`` for a convex body;
-        the maximiser ``u`` is the body's outward normal at its point nearest q. f is concave
-        where it is positive (a minimum of sinusoids, each concave where positive), but it can
-        have a second, negative local maximum on the far side of a thin body. Where q lies
-        outside the body the maximiser is within 90 degrees of the direction of q from the
-        centre of mass (``u.(q - p) = h + dist > 0``), and so it is for overlaps shallower than
-        :data:`HALF_TURN_DEPTH`: a scan of :data:`HALF_TURN_DIRECTIONS` directions over that
-        half-turn picks the maximum's basin, and :meth:`_maximise_direction` finds it there.
-        Deeper overlaps are redone from a scan of :data:`SCAN_DIRECTIONS` over the whole turn.
-        The distance comes out exact to :data:`DISTANCE_TOLERANCE`, so the gap is smooth in
-        time: a fixed, unconverged Newton iteration made it jump by millimetres between nearby
-        times, which made the root search crawl.
-        """
-        rel = q - p
-        a, value = self._scan_and_maximise(rel, phi, shape, np.pi, HALF_TURN_DIRECTIONS)
-        # Overlaps shallower than the body's inner support radius (every h >= 0.33 m here)
-        # still have u.(q - p) = h + dist > 0, so their maximiser is in the half-turn too:
-        # only deep ones need the whole turn (resting bodies sit a rounding error either side).
-        redo = np.flatnonzero(value < -HALF_TURN_DEPTH)
-        if len(redo):
-            a[redo], value[redo] = self._scan_and_maximise(rel[redo], phi[redo], shape[redo],
-                                                           2 * np.pi, SCAN_DIRECTIONS)
-        return value, _unit(a)
-
-    def _scan_and_maximise(self, rel, phi, shape, span, directions):
-        """f and f' at ``directions`` directions spread over ``span`` about the direction of q;
-        the maximum is then sought between the best direction and the neighbour its slope
-        points to (where a concave f has it)."""
-        spacing = span / directions
-        offsets = spacing * (np.arange(directions) - 0.5 * (directions - 1))
-        grid = np.arctan2(rel[:, 1], rel[:, 0])[:, None] + offsets
-        h, dh, _ = self.shapes.support(np.repeat(shape, directions),
-                                       (grid - phi[:, None]).ravel(), order=1)
-        h, dh = h.reshape(grid.shape), dh.reshape(grid.shape)
-        cos_g, sin_g = np.cos(grid), np.sin(grid)
-        value = cos_g * rel[:, :1] + sin_g * rel[:, 1:] - h
-        slope = cos_g * rel[:, 1:] - sin_g * rel[:, :1] - dh
-        rows = np.arange(len(rel))
-        best = value.argmax(axis=1)
-        # The neighbour the slope at the best direction points to (kept inside the grid).
-        other = np.clip(best + np.where(slope[rows, best] > 0.0, 1, -1), 0, directions - 1)
-        first, second = np.minimum(best, other), np.maximum(best, other)
-        return self._maximise_direction(rel, phi, shape, grid[rows, first], grid[rows, second],
-                                        slope[rows, first], slope[rows, second])
-
-    def _direction_slope(self, rel, phi, shape, a):
-        """f'(a) = u_perp(a).(q - p) - h'(a - phi) of the tip distance."""
-        _, dh, _ = self.shapes.support(shape, a - phi, order=1)
-        return np.cos(a) * rel[:, 1] - np.sin(a) * rel[:, 0] - dh
-
-    def _maximise_direction(self, rel, phi, shape, lo, hi, s_lo, s_hi):
-        """The maximiser of f in [lo, hi] (slopes s_lo, s_hi there) from the sign changes of f';
-        returns (a, f(a)).
-
-        A few regula falsi passes settle most rows (the error bound below is the test); then
-        each pass evaluates f' at :data:`SECTIONS` + 1 points across every open bracket at once
-        and keeps the section where it changes sign, so the bracket shrinks by SECTIONS per pass
-        whatever f looks like (near a flat side f'' changes by orders of magnitude within a
-        milliradian, where Newton steps oscillate and regula falsi crawls); the answer is the
-        secant root in the last bracket. For a concave f,
-        ``f(a*) - f(a) <= |f'(a)| (hi - lo)``, which bounds the distance's error. A bracket
-        without a sign change (f not concave there: q inside a thin body) keeps its better end.
-        """
-        lo, hi, s_lo, s_hi = lo.copy(), hi.copy(), s_lo.copy(), s_hi.copy()
-        a = np.where(s_lo <= 0.0, lo, hi)
-        rows = np.flatnonzero((s_lo > 0.0) & (s_hi < 0.0))
-        # Illinois regula falsi first: one evaluation per row and pass settles most rows in a
-        # few; a row is settled once its last step times its slope (about the distance's
-        # error, f being concave) is below DISTANCE_TOLERANCE.
-        last = np.zeros(len(a), dtype=np.int8)
-        previous = a.copy()
-        for _ in range(SECANT_PASSES):
-            if not len(rows):
-                break
-            width = hi[rows] - lo[rows]
-            c = lo[rows] + s_lo[rows] * width / (s_lo[rows] - s_hi[rows])
-            s_c = self._direction_slope(rel[rows], phi[rows], shape[rows], c)
-            step = np.abs(c - previous[rows])
-            previous[rows] = a[rows] = c
-            ahead = s_c > 0.0
-            up, down = rows[ahead], rows[~ahead]
-            s_hi[up] = np.where(last[up] == 1, 0.5 * s_hi[up], s_hi[up])
-            lo[up], s_lo[up], last[up] = c[ahead], s_c[ahead], 1
-            s_lo[down] = np.where(last[down] == -1, 0.5 * s_lo[down], s_lo[down])
-            hi[down], s_hi[down], last[down] = c[~ahead], s_c[~ahead], -1
-            rows = rows[(np.abs(s_c) * step > DISTANCE_TOLERANCE) & (step > DIRECTION_TOLERANCE)]
-        fractions = np.linspace(0.0, 1.0, SECTIONS + 1)[1:-1]
-        for _ in range(NEWTON_ITERATIONS):
-            if not len(rows):
-                break
-            width = hi[rows] - lo[rows]
-            # The secant root is the answer once the error bound says so.
-            guess = lo[rows] + s_lo[rows] * width / (s_lo[rows] - s_hi[rows])
-            a[rows] = guess
-            bound = np.maximum(s_lo[rows], -s_hi[rows]) * width
-            open_ = (bound > DISTANCE_TOLERANCE) & (width > DIRECTION_TOLERANCE)
-            rows = rows[open_]
-            if not len(rows):
-                break
-            points = lo[rows, None] + (hi[rows] - lo[rows])[:, None] * fractions
-            k = len(fractions)
-            slopes = self._direction_slope(np.repeat(rel[rows], k, axis=0),
-                                           np.repeat(phi[rows], k), np.repeat(shape[rows], k),
-                                           points.ravel()).reshape(points.shape)
-            # First point at or past the maximum; the section before it holds the maximum.
-            j = np.argmax(slopes <= 0.0, axis=1)
-            past = np.any(slopes <= 0.0, axis=1)
-            idx = np.arange(len(rows))
-            new_lo = np.where(j > 0, points[idx, np.maximum(j - 1, 0)], lo[rows])
-            new_s_lo = np.where(j > 0, slopes[idx, np.maximum(j - 1, 0)], s_lo[rows])
-            new_hi = np.where(past, points[idx, j], hi[rows])
-            new_s_hi = np.where(past, slopes[idx, j], s_hi[rows])
-            last_lo = ~past  # every point still ascends: the maximum is in the last section
-            new_lo[last_lo] = points[idx[last_lo], -1]
-            new_s_lo[last_lo] = slopes[idx[last_lo], -1]
-            lo[rows], s_lo[rows], hi[rows], s_hi[rows] = new_lo, new_s_lo, new_hi, new_s_hi
-        h = self.shapes.support(shape, a - phi, order=0)[0]
-        return a, np.cos(a) * rel[:, 0] + np.sin(a) * rel[:, 1] - h
+    def _bodies(self, state, t_now, bat, side):
+        """The bodies as :mod:`~planar_batting_ros.core.contact_geometry` takes them."""
+        return (state.position, state.velocity, state.angle, state.angular_velocity, state.shape,
+                np.asarray(t_now, dtype=float), bat.coefficient_table(len(state)),
+                np.asarray(side, dtype=float))
 
     # -- the step ---------------------------------------------------------------------------
 
@@ -505,71 +310,6 @@ class Simulator:
         spacing = np.sqrt(8 * GRAZE_TOLERANCE / accel)
         return np.clip(np.ceil(bat.duration / spacing), 1, MAX_SAMPLES).astype(np.intp)
 
-    def _first_contact(self, state, t_now, body, feature, bat, side, samples):
-        """Earliest contact time of each pair in [t_now, T]; inf where none. (P,) ndarray.
-
-        Pair p is sampled at ``samples[p] + 1`` evenly spaced times; the samples of all pairs
-        lie in one flat array, pair after pair.
-        """
-        T = bat.duration
-        count = len(body)
-        per_pair = samples + 1
-        first_row = np.concatenate([[0], np.cumsum(per_pair)[:-1]])
-        pair = np.repeat(np.arange(count), per_pair)
-        k = np.arange(len(pair)) - first_row[pair]
-        start = t_now[body]
-        times = start[pair] + (T - start[pair]) * (k / samples[pair])
-        g = self._contact(state, t_now, body[pair], feature[pair], times, bat, side,
-                          full=False).gap
-        hit = np.full(count, np.inf)
-        g0, g1 = g[first_row], g[first_row + 1]
-        touching = (g0 <= TOUCH_TOLERANCE) & (g1 < g0)
-        hit[touching] = start[touching]
-        # A crossing between rows r and r + 1 of the same pair.
-        crossing = np.flatnonzero((g[1:] <= 0.0) & (g[:-1] > 0.0) & (k[1:] > 0))
-        crossing = crossing[~touching[pair[crossing]]]
-        if len(crossing):
-            # The first crossing of each pair: rows are in time order within a pair.
-            crossing = crossing[np.unique(pair[crossing], return_index=True)[1]]
-            rows = pair[crossing]
-            hit[rows] = self._refine(state, t_now, body[rows], feature[rows], bat, side,
-                                     times[crossing], g[crossing], times[crossing + 1],
-                                     g[crossing + 1])
-        return hit
-
-    def _refine(self, state, t_now, body, feature, bat, side, a, ga, b, gb):
-        """Illinois regula falsi on brackets ga > 0 >= gb; returns the contact times.
-
-        A pair is done when its gap is within ROOT_TOLERANCE of zero or its bracket is
-        narrower than 1e-12 s; the time returned is the latest with a gap of at most the
-        tolerance, so the bodies touch without measurable overlap.
-        """
-        a, ga, b, gb = a.copy(), ga.copy(), b.copy(), gb.copy()
-        last = np.zeros(len(a), dtype=np.int8)
-        done = np.zeros(len(a), dtype=bool)
-        result = b.copy()
-        for _ in range(ROOT_ITERATIONS):
-            open_ = np.flatnonzero(~done)
-            if not len(open_):
-                break
-            c = b[open_] - gb[open_] * (b[open_] - a[open_]) / (gb[open_] - ga[open_])
-            c = np.clip(c, a[open_], b[open_])
-            gc = self._contact(state, t_now, body[open_], feature[open_], c, bat, side,
-                               full=False).gap
-            close = (np.abs(gc) <= ROOT_TOLERANCE) | (b[open_] - a[open_] <= 1e-12)
-            result[open_[close]] = np.where(np.abs(gc[close]) <= ROOT_TOLERANCE, c[close],
-                                            b[open_[close]])
-            done[open_[close]] = True
-            inside = gc <= 0.0
-            i_in, i_out = open_[inside], open_[~inside]
-            # Illinois: halve the retained endpoint's value when the same side moves twice.
-            ga[i_in] = np.where(last[i_in] == 1, 0.5 * ga[i_in], ga[i_in])
-            b[i_in], gb[i_in], last[i_in] = c[inside], gc[inside], 1
-            gb[i_out] = np.where(last[i_out] == -1, 0.5 * gb[i_out], gb[i_out])
-            a[i_out], ga[i_out], last[i_out] = c[~inside], gc[~inside], -1
-        result[~done] = b[~done]
-        return result
-
     def step(self, state: BodyState, bat: BatMotion, rng: np.random.Generator | None = None,
              noise_stddev: float | None = None, target=None) -> StepResult:
         """Advance every body by ``bat.duration`` in place.
@@ -621,8 +361,8 @@ class Simulator:
             rows = np.flatnonzero(searching)
             if not len(rows):
                 break
-            hit = self._first_contact(state, t_now, body[rows], feature[rows], bat, side,
-                                      samples[rows])
+            hit = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
+                                 body[rows], feature[rows], samples[rows], T)
             first = np.full(n, np.inf)
             np.minimum.at(first, body[rows], hit)
             winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]

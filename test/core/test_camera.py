@@ -125,10 +125,6 @@ def test_body_state_input_and_bodies_not_in_front():
     same = project(SHAPES, (state.position, state.angle, state.shape), CAMERA)
     np.testing.assert_array_equal(same[0][2:3], u_low[2:3])
     assert u_low[2] < u_high[2]
-    # Blocks do not change the result.
-    bodies = random_poses(rng, 1000)
-    np.testing.assert_array_equal(project(SHAPES, bodies, CAMERA, block_size=7)[1],
-                                  project(SHAPES, bodies, CAMERA)[1])
 
 
 # --- sensor ------------------------------------------------------------------------------------

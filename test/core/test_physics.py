@@ -323,7 +323,7 @@ def test_distance_from_a_bat_end_matches_the_dense_outline():
     local = (sim.shapes.support_point(shape, local_normal)
              + wanted[:, None] * np.stack([np.cos(local_normal), np.sin(local_normal)], 1))
     q = p + np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], 1)
-    got, _ = sim._point_distance(q, p, phi, shape)
+    got, _ = sim.shapes.point_distance(q, p, phi, shape)
     # Along the normal, the nearest point of a convex outline is where we started.
     assert np.allclose(got, wanted, atol=2e-6)
     # And against brute force over the outline's 8192 vertices (whose spacing makes the

@@ -1,0 +1,186 @@
+"""Gaps between bodies and the table's features, and the first contact time of each pair.
+
+The narrow phase of :mod:`planar_batting_ros.core.physics`, compiled with numba: for pairs
+(body, feature) it evaluates, at a time s within the step, the signed gap (negative when they
+overlap), the contact normal (from the feature into the body), the contact point and the
+feature's velocity there; and it finds each pair's first contact time by sampling the gap and
+refining the first sign change. Both loop over pairs in compiled code: a contact-time search is
+tens of gap evaluations per pair, and as numpy passes over shrinking sets of pairs each of them
+cost dozens of array calls (the physics step was dominated by that overhead, not by the
+arithmetic).
+
+Each body's state is the one at its own time ``t_now[body]``; flight (exact: a parabola and a
+constant spin) carries it to s. Walls are half-planes: the gap is the wall's offset of the
+body's support point. The bat is a segment through the joint at the origin, its angle over the
+step the cubic ``theta(s) = c0 + c1 s + c2 s^2 + c3 s^3`` of
+:class:`~planar_batting_ros.core.bat.BatMotion` (one row of coefficients per body). Its gap is
+the signed distance to the segment: the face's value where the body's support point lies along
+the bat, else the distance to the nearer tip (:func:`~planar_batting_ros.core.shapes.
+point_distance_at`) where that tip sees the body. The face's value alone is also replaced by
+the tip's for a body straddling the bat's line beyond its end (a tilted ellipse can have its
+deepest point within the segment's reach while the segment does not touch it), which only a
+body whose bounding circle reaches past an end can do.
+
+The arguments are two tuples, built by :class:`~planar_batting_ros.core.physics.Simulator`:
+
+- ``world``: (h table, h' table, table step, wall normals (F, 2), wall offsets (F,), wall
+  support angles (F,), the bat's feature index (= F), bat length, shape radii (S,), gravity x,
+  gravity y);
+- ``bodies``: (position (n, 2), velocity (n, 2), angle (n,), angular velocity (n,), shape (n,),
+  t_now (n,), bat coefficients (n, 4), side (n,): +1 above the bat's line, -1 below).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from planar_batting_ros.core.shapes import point_distance_from, support_at
+
+TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
+ROOT_TOLERANCE = 1e-11  # contact times are refined until the gap is this small [m]
+ROOT_ITERATIONS = 30
+TIME_TOLERANCE = 1e-12  # [s] a bracket this narrow ends the refinement
+
+
+@njit(cache=True, inline="always")
+def _pair(world, bodies, b, f, s, full, hint):
+    """(gap, normal x, y, point x, y, feature velocity x, y, tip direction) of body b and
+    feature f at s.
+
+    With ``full`` false only the gap is computed (the root search needs nothing else). ``hint``
+    is the tip direction found for this pair at a nearby time (NaN: none); the one found now,
+    or ``hint`` again, is returned for the next evaluation.
+    """
+    h_flat, dh_flat, step, wall_normal, wall_offset, wall_angle, bat_feature, length, radius, \
+        gx, gy = world
+    position, velocity, angle, spin, shape, t_now, bat, side = bodies
+    tau = s - t_now[b]
+    px = position[b, 0] + velocity[b, 0] * tau + 0.5 * gx * tau * tau
+    py = position[b, 1] + velocity[b, 1] * tau + 0.5 * gy * tau * tau
+    phi = angle[b] + spin[b] * tau
+    k = shape[b]
+    if f < bat_feature:
+        nx, ny = wall_normal[f, 0], wall_normal[f, 1]
+        a = wall_angle[f] - phi
+        _, _, h, dh = support_at(h_flat, dh_flat, step, k, a)
+        gap = nx * px + ny * py - wall_offset[f] - h
+        if not full:
+            return gap, nx, ny, 0.0, 0.0, 0.0, 0.0, hint
+        cx, cy = _support_point(px, py, phi, a, h, dh)
+        return gap, nx, ny, cx, cy, 0.0, 0.0, hint
+
+    c0, c1, c2, c3 = bat[b, 0], bat[b, 1], bat[b, 2], bat[b, 3]
+    theta = c0 + s * (c1 + s * (c2 + s * c3))
+    ax, ay = math.cos(theta), math.sin(theta)
+    up = side[b]
+    nx, ny = -up * ay, up * ax
+    a = theta - up * (0.5 * math.pi) - phi
+    _, _, h, dh = support_at(h_flat, dh_flat, step, k, a)
+    gap = nx * px + ny * py - h
+    cx, cy = _support_point(px, py, phi, a, h, dh)
+    reach = cx * ax + cy * ay
+    centre_reach = px * ax + py * ay
+    near_end = centre_reach < radius[k] or centre_reach > length - radius[k]
+    if reach < 0.0 or reach > length or (gap < 0.0 and near_end):
+        far = reach > 0.5 * length
+        tx, ty = (length * ax, length * ay) if far else (0.0, 0.0)
+        tip_gap, direction = point_distance_from(h_flat, dh_flat, step, tx - px, ty - py, phi,
+                                                 k, hint)
+        hint = direction
+        ux, uy = math.cos(direction), math.sin(direction)
+        # The tip counts only over the directions that see that end of the segment.
+        sees = (1.0 if far else -1.0) * (ux * ax + uy * ay) <= 0.0
+        if sees and tip_gap > gap:
+            gap, nx, ny, cx, cy = tip_gap, -ux, -uy, tx, ty
+    rate = c1 + s * (2.0 * c2 + 3.0 * s * c3)
+    return gap, nx, ny, cx, cy, -rate * cy, rate * cx, hint
+
+
+@njit(cache=True, inline="always")
+def _support_point(px, py, phi, a, h, dh):
+    """World position of the support point h u(a) + h' u_perp(a) of a body at (px, py, phi)."""
+    lx = h * math.cos(a) - dh * math.sin(a)
+    ly = h * math.sin(a) + dh * math.cos(a)
+    c, s = math.cos(phi), math.sin(phi)
+    return px + c * lx - s * ly, py + s * lx + c * ly
+
+
+@njit(cache=True)
+def pair_contacts(world, bodies, body, feature, s, full):
+    """Gap (P,), normal (P, 2), point (P, 2) and feature velocity (P, 2) of the pairs
+    ``(body[p], feature[p])`` at step times ``s[p]``."""
+    count = len(body)
+    gap = np.empty(count)
+    normal = np.empty((count, 2))
+    point = np.empty((count, 2))
+    surface_velocity = np.empty((count, 2))
+    for r in range(count):
+        gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], surface_velocity[r, 0], \
+            surface_velocity[r, 1], _ = _pair(world, bodies, body[r], feature[r], s[r], full,
+                                              math.nan)
+    return gap, normal, point, surface_velocity
+
+
+@njit(cache=True)
+def first_contacts(world, bodies, body, feature, samples, duration):
+    """Earliest contact time of each pair in ``[t_now[body], duration]``; inf where none.
+
+    Pair p's gap is sampled at ``samples[p] + 1`` evenly spaced times (dense enough that a
+    contact cannot hide between two of them, see ``Simulator._sample_count``). A pair touching
+    at its start (gap within :data:`TOUCH_TOLERANCE`) and closing is in contact at once;
+    otherwise the first sign change is refined by Illinois regula falsi until the gap is within
+    :data:`ROOT_TOLERANCE` of zero. The time returned is then the latest with a gap of at most
+    the tolerance, so the bodies touch without measurable overlap. Each evaluation of a pair's
+    tip distance starts from the direction of its previous one.
+    """
+    t_now = bodies[5]
+    hit = np.full(len(body), np.inf)
+    for r in range(len(body)):
+        b, f, n = body[r], feature[r], samples[r]
+        start = t_now[b]
+        t_prev = start
+        g_prev, hint = _gap(world, bodies, b, f, start, math.nan)
+        for k in range(1, n + 1):
+            t = start + (duration - start) * (k / n)
+            g, hint = _gap(world, bodies, b, f, t, hint)
+            if k == 1 and g_prev <= TOUCH_TOLERANCE and g < g_prev:
+                hit[r] = start
+                break
+            if g <= 0.0 and g_prev > 0.0:
+                hit[r] = _refine(world, bodies, b, f, t_prev, g_prev, t, g, hint)
+                break
+            t_prev, g_prev = t, g
+    return hit
+
+
+@njit(cache=True, inline="always")
+def _gap(world, bodies, b, f, s, hint):
+    """(gap, tip direction) of one pair at s, from a tip direction hint."""
+    result = _pair(world, bodies, b, f, s, False, hint)
+    return result[0], result[7]
+
+
+@njit(cache=True)
+def _refine(world, bodies, b, f, lo, g_lo, hi, g_hi, hint):
+    """Illinois regula falsi on a bracket with g_lo > 0 >= g_hi; returns the contact time."""
+    kept = 0  # which end the last step moved: +1 hi, -1 lo
+    for _ in range(ROOT_ITERATIONS):
+        c = min(max(hi - g_hi * (hi - lo) / (g_hi - g_lo), lo), hi)
+        g, hint = _gap(world, bodies, b, f, c, hint)
+        if abs(g) <= ROOT_TOLERANCE:
+            return c
+        if hi - lo <= TIME_TOLERANCE:
+            return hi
+        if g <= 0.0:
+            # Illinois: halve the retained end's value when the same end moves twice.
+            if kept == 1:
+                g_lo *= 0.5
+            hi, g_hi, kept = c, g, 1
+        else:
+            if kept == -1:
+                g_hi *= 0.5
+            lo, g_lo, kept = c, g, -1
+    return hi
