@@ -10,7 +10,10 @@
 # Stamp files in .stamps/ make a second run reinstall nothing: the venv is redone when
 # requirements.txt changes, the interfaces when a file of msg_defs changes, the package when
 # setup.py, setup.cfg, package.xml or a file it installs as data (config/, launch/) changes.
-# The package is installed editable, so edits to its Python files need no reinstall.
+# The package is installed editable, so edits to its Python files need no reinstall. The numba
+# kernels are compiled into numba's cache once (stamp .stamps/kernels); numba checks only a
+# kernel's own file for staleness, not the kernels it calls, so the cache is cleared and
+# rebuilt whenever any file with kernels changes.
 
 SHELL := /bin/bash
 .SHELLFLAGS := -euo pipefail -c
@@ -34,10 +37,12 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 MSG_SOURCES := msg_defs/CMakeLists.txt msg_defs/package.xml $(wildcard msg_defs/msg/*.msg)
 PACKAGE_SOURCES := setup.py setup.cfg package.xml resource/planar_batting_ros \
 	$(wildcard config/*.yaml launch/*.py)
+KERNEL_SOURCES := $(addprefix planar_batting_ros/core/,shapes.py contact_geometry.py camera.py \
+	warm_up.py)
 
 .PHONY: install test run colcon-check clean distclean
 
-install: $(STAMPS)/package
+install: $(STAMPS)/kernels
 
 test: install
 	$(VPY) -m pytest
@@ -70,6 +75,11 @@ $(STAMPS)/package: $(PACKAGE_SOURCES) | $(STAMPS)/msgs
 	@mkdir -p build
 	$(VPY) -m pip install --no-input --no-deps --no-build-isolation --use-pep517 -e . \
 	  > build/pip-package.log 2>&1 || { grep -v '^WARNING: Location' build/pip-package.log >&2; exit 1; }
+	@mkdir -p $(STAMPS) && touch $@
+
+$(STAMPS)/kernels: $(KERNEL_SOURCES) | $(STAMPS)/package
+	rm -f planar_batting_ros/core/__pycache__/*.nbi planar_batting_ros/core/__pycache__/*.nbc
+	$(VPY) -m planar_batting_ros.core.warm_up
 	@mkdir -p $(STAMPS) && touch $@
 
 colcon-check: install

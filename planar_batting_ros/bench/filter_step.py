@@ -24,6 +24,7 @@ import numpy as np
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import EstimatorConfig
+from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.experiments.lockstep import run_lockstep
 
 
@@ -37,6 +38,7 @@ def _median_seconds(function, repeats: int) -> float:
 
 
 def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int = 0) -> dict:
+    compile_kernels()  # compiling is not filtering
     world = WorldConfig()
     run = run_lockstep(world, EstimatorConfig(particle_count=count, random_seed=seed), warmup,
                        seed)

@@ -27,6 +27,7 @@ from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.core.warm_up import compile_kernels
 
 AMPLITUDE = np.pi / 6  # [rad]
 OMEGA = 0.6  # [rad/s]
@@ -99,6 +100,7 @@ def time_loop(sim, state, t0, step, steps, rng) -> float:
 def run(sizes=(1, 1_000, 20_000), step_lengths=(0.005, 0.02), seed: int = 0,
         settle: float = 2.0, measure: float = 0.5, loop_bodies: int = 200) -> list[Row]:
     """Time every (N, step) configuration; returns one :class:`Row` each."""
+    compile_kernels()  # compiling is not stepping
     config = WorldConfig()
     sim = Simulator(config, ShapeCatalog(density=config.density))
     rows = []

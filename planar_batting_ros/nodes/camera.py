@@ -20,6 +20,7 @@ from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import load_world_config
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
@@ -48,6 +49,7 @@ class Camera(Node):
                         read_only=True)
         self.config = replace(world.camera, rate=rate, noise_stddev=noise)
         self.shapes = ShapeCatalog(density=world.density)
+        compile_kernels()  # now, not at the first frame
         self.rng = np.random.default_rng(seeded_sequence(seed))
         self.next_frame = 0
         self.publisher = self.create_publisher(CameraSegment, "camera/segment", SENSOR_QOS)

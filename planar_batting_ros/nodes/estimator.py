@@ -33,6 +33,7 @@ from planar_batting_ros.core.estimator import PARAMETERS, EstimatorConfig, Parti
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
@@ -80,6 +81,7 @@ class Estimator(Node):
                                        low=0, high=1_000_000)
         config = declare_estimator_parameters(self)
         world = load_world_config(path)
+        compile_kernels()  # now, not at the first frame
         simulator = Simulator(world, ShapeCatalog(density=world.density))
         rng = np.random.default_rng(seeded_sequence(config.random_seed))
         self.filter = ParticleFilter(config, world, simulator, rng)

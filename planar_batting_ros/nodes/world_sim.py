@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 
 from planar_batting_ros.core.config import load_world_config
 from planar_batting_ros.core.rig import SimulatedRig
+from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
@@ -77,6 +78,7 @@ class WorldSim(Node):
             raise ConfigError("parameter 'use_sim_time' must be false for world_sim: "
                               "it is the clock")
         config = load_world_config(path)
+        compile_kernels()  # now, not at the first contact of a real-time run
         self.rig = SimulatedRig(config, seed=seeded_sequence(seed), impact_noise=impact_noise,
                                 physics_period=1.0 / physics_rate)
         self.command = (self.rig.joint.theta, 0.0)
