@@ -109,6 +109,51 @@ def _support_point(px, py, phi, a, h, dh):
 
 
 @njit(cache=True)
+def candidate_pairs(world, position, velocity, shape, drain_height, duration, theta, max_rate):
+    """Broad phase: (body, feature) pairs whose bounding circles may touch within the step.
+
+    A body can reach as far as its radius plus its flight in the step (speed times duration,
+    plus what gravity adds); the bat sweeps at most ``max_rate`` times the lever of that reach
+    about the joint. ``theta`` (the bat's angle at the step's start) and ``max_rate`` have one
+    entry per body, or one shared by all. Bodies below ``drain_height`` have left the table.
+    Returns (body, feature) index arrays, feature by feature, bodies in order within each.
+    """
+    _, _, _, wall_normal, wall_offset, _, bat_feature, length, radius, gx, gy = world
+    count = len(shape)
+    near = np.empty((bat_feature + 1, count), dtype=np.intp)  # per feature: its bodies
+    found = np.zeros(bat_feature + 1, dtype=np.intp)
+    fall = 0.5 * math.sqrt(gx * gx + gy * gy) * duration * duration + 1e-6
+    shared = len(theta) == 1
+    shared_cos, shared_sin = math.cos(theta[0]), math.sin(theta[0])
+    for i in range(count):
+        x, y = position[i, 0], position[i, 1]
+        if y < drain_height:
+            continue
+        vx, vy = velocity[i, 0], velocity[i, 1]
+        margin = radius[shape[i]] + math.sqrt(vx * vx + vy * vy) * duration + fall
+        for k in range(bat_feature):
+            if wall_normal[k, 0] * x + wall_normal[k, 1] * y - wall_offset[k] <= margin:
+                near[k, found[k]] = i
+                found[k] += 1
+        j = 0 if shared else i
+        c, s = (shared_cos, shared_sin) if shared else (math.cos(theta[i]), math.sin(theta[i]))
+        foot = min(max(x * c + y * s, 0.0), length)
+        dx, dy = x - foot * c, y - foot * s
+        allowed = margin + max_rate[j] * (math.sqrt(x * x + y * y) + margin) * duration
+        if dx * dx + dy * dy <= allowed * allowed:
+            near[bat_feature, found[bat_feature]] = i
+            found[bat_feature] += 1
+    body = np.empty(found.sum(), dtype=np.intp)
+    feature = np.empty(len(body), dtype=np.intp)
+    row = 0
+    for k in range(bat_feature + 1):
+        body[row:row + found[k]] = near[k, :found[k]]
+        feature[row:row + found[k]] = k
+        row += found[k]
+    return body, feature
+
+
+@njit(cache=True)
 def pair_contacts(world, bodies, body, feature, s, full):
     """Gap (P,), normal (P, 2), point (P, 2) and feature velocity (P, 2) of the pairs
     ``(body[p], feature[p])`` at step times ``s[p]``."""

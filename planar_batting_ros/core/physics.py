@@ -23,6 +23,10 @@ waited for:
    points (the bat's contact point moves at ``theta_dot x r``), plus the Eq. (6) noise; then
    the search resumes from that time for the rest of the step.
 
+The per-pair work (the broad phase, gaps, contact times, tip distances) is compiled, in
+:mod:`planar_batting_ros.core.contact_geometry`; this module holds the event loop, the impulses
+and the projection, vectorized over the bodies in contact.
+
 Resting and chattering contact: an approach slower than ``resting_speed`` is met with a plastic,
 sticking impulse (e = e_t = 0, friction still bounded by the cone) and that pair is not searched
 again in the step; at the end of every step any overlap (at most ``|g| T^2 / 2``, from gravity
@@ -68,7 +72,11 @@ import numpy as np
 
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.contact_geometry import first_contacts, pair_contacts
+from planar_batting_ros.core.contact_geometry import (
+    candidate_pairs,
+    first_contacts,
+    pair_contacts,
+)
 from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -244,36 +252,13 @@ class Simulator:
 
     # -- the step ---------------------------------------------------------------------------
 
-    def _candidates(self, state: BodyState, bat: BatMotion, live: np.ndarray):
-        """Broad phase: (body, feature) pairs whose bounding circles may touch in the step.
-
-        It runs on every body every step, so it works on contiguous coordinate arrays and
-        squared distances (a third of the time of the vector form at N = 20,000).
-        """
-        T = bat.duration
-        x = np.ascontiguousarray(state.position[:, 0])
-        y = np.ascontiguousarray(state.position[:, 1])
-        vx, vy = state.velocity[:, 0], state.velocity[:, 1]
-        radius = self.shapes.radius[state.shape]
-        reach = np.sqrt(vx * vx + vy * vy) * T + (0.5 * np.hypot(*self.gravity) * T * T + 1e-6)
-        margin = radius + reach
-        body_parts, feature_parts = [], []
-        for k, (normal, offset) in enumerate(zip(self._wall_normal, self._wall_offset)):
-            near = np.flatnonzero((normal[0] * x + normal[1] * y - offset <= margin) & live)
-            body_parts.append(near)
-            feature_parts.append(np.full(len(near), k))
-
-        theta = bat.theta0
-        cos_t, sin_t = np.cos(theta), np.sin(theta)
-        length = self.config.bat.length
-        foot = np.clip(x * cos_t + y * sin_t, 0.0, length)
-        dx, dy = x - foot * cos_t, y - foot * sin_t
-        lever = np.sqrt(x * x + y * y) + margin
-        allowed = margin + bat.max_rate() * lever * T
-        near = np.flatnonzero((dx * dx + dy * dy <= allowed * allowed) & live)
-        body_parts.append(near)
-        feature_parts.append(np.full(len(near), self.bat_feature))
-        return np.concatenate(body_parts), np.concatenate(feature_parts)
+    def _candidates(self, state: BodyState, bat: BatMotion):
+        """Broad phase: (body, feature) pairs whose bounding circles may touch in the step."""
+        return candidate_pairs(self._geometry, np.ascontiguousarray(state.position),
+                               np.ascontiguousarray(state.velocity), state.shape,
+                               float(self.config.drain_height), float(bat.duration),
+                               np.atleast_1d(np.asarray(bat.theta0, dtype=float)),
+                               np.atleast_1d(np.asarray(bat.max_rate(), dtype=float)))
 
     def _reachable(self, state, t_now, body, feature, bat, side):
         """Mid phase: keep the pairs whose exact gap can close within the step.
@@ -326,7 +311,7 @@ class Simulator:
         if sigma > 0 and rng is None:
             raise ValueError("impact noise needs a numpy.random.Generator")
         T = bat.duration
-        body, feature = self._candidates(state, bat, self.in_play(state))
+        body, feature = self._candidates(state, bat)
         # Bodies that cannot touch anything fly the whole step at once; the event search runs
         # on a compact copy of the others, so its cost scales with the contacts, not with N.
         involved, body = np.unique(body, return_inverse=True)

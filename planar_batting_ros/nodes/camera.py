@@ -35,6 +35,9 @@ class Camera(Node):
     NODE_NAME = "camera"
 
     def __init__(self, **kwargs):
+        # Compiled (or loaded) before the node joins the graph, not at its first frame or
+        # contact: a node matched but busy in its constructor overflows its inputs' history.
+        compile_kernels()
         super().__init__(self.NODE_NAME, **kwargs)
         path = declare(self, "world_config", default_config_path("world.yaml"),
                        "path of the world YAML (its camera section and the shapes)",
@@ -49,7 +52,6 @@ class Camera(Node):
                         read_only=True)
         self.config = replace(world.camera, rate=rate, noise_stddev=noise)
         self.shapes = ShapeCatalog(density=world.density)
-        compile_kernels()  # now, not at the first frame
         self.rng = np.random.default_rng(seeded_sequence(seed))
         self.next_frame = 0
         self.publisher = self.create_publisher(CameraSegment, "camera/segment", SENSOR_QOS)

@@ -72,6 +72,9 @@ class Estimator(Node):
     NODE_NAME = "estimator"
 
     def __init__(self, **kwargs):
+        # Compiled (or loaded) before the node joins the graph, not at its first frame or
+        # contact: a node matched but busy in its constructor overflows its inputs' history.
+        compile_kernels()
         super().__init__(self.NODE_NAME, **kwargs)
         path = declare(self, "world_config", default_config_path("world.yaml"),
                        "path of the world YAML (the filter's physics and camera)",
@@ -81,7 +84,6 @@ class Estimator(Node):
                                        low=0, high=1_000_000)
         config = declare_estimator_parameters(self)
         world = load_world_config(path)
-        compile_kernels()  # now, not at the first frame
         simulator = Simulator(world, ShapeCatalog(density=world.density))
         rng = np.random.default_rng(seeded_sequence(config.random_seed))
         self.filter = ParticleFilter(config, world, simulator, rng)
