@@ -6,7 +6,9 @@ from the joint states received so far, weighted by the segment, and summarised. 
 publishes, stamped with the segment's stamp:
 
 - ``estimator/particles`` (ParticleSet, every particle) and ``estimator/particle_poses``
-  (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove);
+  (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at
+  most ``pose_array_rate`` times per second of sim time: 500 Pose objects take ~8 ms to build
+  and serialize, as long as a 2,000-particle update); both only while someone subscribes;
 - ``estimator/belief`` (Belief) and ``estimator/best_pose``
   (geometry_msgs/PoseWithCovarianceStamped: the best particle with the set's position
   covariance).
@@ -82,6 +84,11 @@ class Estimator(Node):
         self.pose_array_size = declare(self, "pose_array_size", 500,
                                        "particles shown in estimator/particle_poses",
                                        low=0, high=1_000_000)
+        rate = declare(self, "pose_array_rate", 10.0,
+                       "most estimator/particle_poses messages per second of sim time [Hz]",
+                       low=0.1, high=1000.0)
+        self.pose_array_period = 1.0 / rate
+        self.next_pose_array = -float("inf")
         config = declare_estimator_parameters(self)
         world = load_world_config(path)
         simulator = Simulator(world, ShapeCatalog(density=world.density))
@@ -120,8 +127,12 @@ class Estimator(Node):
         self.belief_pub.publish(conversions.belief(summary, stamp))
         self.best_pub.publish(conversions.pose_with_covariance(
             summary.best.as_matrix()[0], summary.position_covariance, stamp))
-        self.particles_pub.publish(conversions.particle_set(particles, weights, stamp))
-        if self.pose_array_size:
+        if self.particles_pub.get_subscription_count():
+            self.particles_pub.publish(conversions.particle_set(particles, weights, stamp))
+        if (self.pose_array_size and stamp >= self.next_pose_array
+                and self.poses_pub.get_subscription_count()):
+            # Less a microsecond: stamps are sums of steps that carry rounding errors.
+            self.next_pose_array = stamp + self.pose_array_period - 1e-6
             shown = slice(None, None, max(1, len(weights) // self.pose_array_size))
             self.poses_pub.publish(conversions.pose_array(
                 particles.position[shown], particles.angle[shown], stamp))

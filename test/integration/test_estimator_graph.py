@@ -42,7 +42,7 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     def last_segment_answered():
         if not got["segments"] or not got["beliefs"]:
             return False
-        outputs = {len(got[k]) for k in ("beliefs", "particles", "poses", "best")}
+        outputs = {len(got[k]) for k in ("beliefs", "particles", "best")}
         return (got["beliefs"][-1].header.stamp == got["segments"][-1].header.stamp
                 and conversions.to_seconds(got["segments"][-1].header.stamp)
                 >= SIM_SECONDS - 0.03 and len(outputs) == 1)
@@ -58,7 +58,14 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     segment_stamps = [conversions.to_seconds(m.header.stamp) for m in got["segments"]]
     belief_stamps = [conversions.to_seconds(m.header.stamp) for m in got["beliefs"]]
     assert belief_stamps == segment_stamps  # one belief per segment, in order, same stamp
-    assert len(got["particles"]) == len(got["beliefs"]) == len(got["best"]) == len(got["poses"])
+    assert len(got["particles"]) == len(got["beliefs"]) == len(got["best"])
+    # The PoseArray (for viewers) comes at its default 10 Hz of sim time.
+    pose_stamps = np.array([conversions.to_seconds(m.header.stamp) for m in got["poses"]])
+    # (From whenever this node's subscription got its first one: discovery may take a while.)
+    # One per 0.1 s at most, and none skipped: the next frame after 0.1 s has one.
+    gaps = np.diff(pose_stamps)
+    assert len(pose_stamps) >= 2 and gaps.min() >= 0.1 - 1e-6 and gaps.max() < 0.1 + 0.03
+    assert segment_stamps[-1] - pose_stamps[-1] < 0.1 + 0.03
     for belief in got["beliefs"]:
         assert belief.particle_count == PARTICLES
         assert math.isclose(sum(belief.shape_probability), 1.0, rel_tol=1e-9)
