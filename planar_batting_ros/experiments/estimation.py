@@ -8,7 +8,9 @@ object is taken off the table at ``--kidnap`` seconds and re-served 2 s later wi
 being told (as after a drain). Per serve it measures:
 
 - shape identification: the first time after the serve at which the posterior of the true shape
-  reaches 0.9;
+  reaches 0.9; and, over the impact-free flight (at most 3 s), the same for the filter and for
+  an observer who knows the pose (:func:`.information.shape_posterior_knowing_the_pose`): how
+  much the silhouettes can say at all;
 - position error of the best particle after 2 s of flight (serves with no impact in their first
   2 s), next to the Cramér–Rao bound of that flight (:mod:`.information`): no estimator can do
   better than the bound on average;
@@ -33,12 +35,16 @@ from planar_batting_ros.core.estimator import EstimatorConfig
 from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, IMPACT_WALL, SERVE
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.errors import PlanarBattingError
-from planar_batting_ros.experiments.information import flight_position_bound
+from planar_batting_ros.experiments.information import (
+    flight_position_bound,
+    shape_posterior_knowing_the_pose,
+)
 from planar_batting_ros.experiments.lockstep import Run, run_lockstep
 
 IDENTIFIED = 0.9  # posterior of the true shape that counts as identified
 FOUND = 0.1  # [m] best-particle error that counts as found again
 FLIGHT = 2.0  # [s] of flight after which the position error is measured
+SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
 
 
 @dataclass
@@ -49,6 +55,9 @@ class ServeRecord:
     shape: int
     first_impact: float  # [s] since the serve; inf when none
     shape_time: float  # [s] since the serve until identified; inf when never
+    # [s] until an observer knowing the pose identifies it from the silhouettes of the
+    # impact-free flight (at most SILHOUETTE_WINDOW s); inf when it does not in that window
+    pose_known_shape_time: float
     found_time: float  # [s] since the serve until the best particle is within FOUND
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
@@ -77,9 +86,16 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         p_true = np.array([f.belief.shape_probability[shape] for f in frames])
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
+        window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
+        oracle = shape_posterior_knowing_the_pose(
+            world, shapes, np.array([f.truth for f in frames])[window],
+            [f.reading for f in frames if f.time - serve.time <= min(first_impact,
+                                                                     SILHOUETTE_WINDOW)])
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
-                             _first(elapsed, p_true >= IDENTIFIED), _first(elapsed, error <= FOUND),
-                             math.nan, math.nan, math.nan, math.nan, [])
+                             _first(elapsed, p_true >= IDENTIFIED),
+                             _first(elapsed[window], oracle[:, shape] >= IDENTIFIED),
+                             _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
+                             math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             k = int(np.argmin(np.abs(elapsed - FLIGHT)))
             record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
@@ -138,6 +154,12 @@ def summary(records: list[ServeRecord]) -> dict:
              if math.isfinite(r.first_impact)]),
         "shape identified before the serve ends": _fraction(
             [math.isfinite(r.shape_time) for r in records]),
+        # What the silhouettes can say: the filter and an observer knowing the pose, over the
+        # same impact-free flight (at most 3 s).
+        "shape identified in impact-free flight (<= 3 s)": _fraction(
+            [r.shape_time <= min(r.first_impact, SILHOUETTE_WINDOW) for r in records]),
+        "... by an observer knowing the pose": _fraction(
+            [math.isfinite(r.pose_known_shape_time) for r in records]),
         "serves with 2 s of flight": len(flights),
         "median best-particle error after 2 s of flight [m]": _median(
             [r.flight_error for r in flights]),

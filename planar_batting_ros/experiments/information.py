@@ -1,4 +1,15 @@
-"""How well *any* estimator can know the object in flight: the Cramér–Rao bound of the camera.
+"""How well *any* estimator can know the object in flight, from what the camera gives.
+
+Two measures, both optimistic for any real estimator:
+
+- the Cramér–Rao bound on the position (:func:`flight_position_bound`);
+- the shape posterior of an observer who knows the object's pose exactly but not its shape
+  (:func:`shape_posterior_knowing_the_pose`). In flight the track does not depend on the
+  shape, so silhouettes are all the camera says about it; an observer who must also infer the
+  pose knows less (the pose is independent of the shape a priori), so on average it cannot
+  tell the shapes apart sooner.
+
+The position bound:
 
 Between serve and first impact the object flies exactly: its track is fixed by six numbers
 theta = (x0, y0, vx0, vy0, phi0, omega) (its shape known). Each camera frame reads both image
@@ -56,3 +67,24 @@ def flight_position_bound(world: WorldConfig, shapes: ShapeCatalog, initial: np.
     a[0, 0] = a[1, 1] = 1.0
     a[0, 2] = a[1, 3] = duration
     return a @ covariance @ a.T
+
+
+def shape_posterior_knowing_the_pose(world: WorldConfig, shapes: ShapeCatalog,
+                                     truths: np.ndarray, readings: list,
+                                     floor: float = camera_model.DEFAULT_FLOOR) -> np.ndarray:
+    """(F, S) posterior over the S shapes after each of F frames, for an observer who knows
+    the pose of every frame (``truths`` (F, 7) rows x, y, phi, ...) and starts from a uniform
+    prior: each shape's silhouette at that pose, weighed by the camera's likelihood of the
+    frame's reading (the filter's own model, outlier floor included)."""
+    count = len(shapes)
+    candidates = np.arange(count)
+    log_posterior = np.zeros(count)
+    posteriors = np.empty((len(truths), count))
+    for k, (truth, reading) in enumerate(zip(truths, readings)):
+        poses = (np.tile(truth[:2], (count, 1)), np.full(count, truth[2]), candidates)
+        u_low, u_high, in_front = camera_model.project(shapes, poses, world.camera)
+        log_posterior += camera_model.log_likelihood(reading, u_low, u_high, in_front,
+                                                     world.camera, floor)
+        weights = np.exp(log_posterior - log_posterior.max())
+        posteriors[k] = weights / weights.sum()
+    return posteriors

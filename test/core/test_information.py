@@ -26,3 +26,36 @@ def test_range_along_the_line_of_sight_is_the_weak_direction():
     sight = (end - WORLD.camera.center) / np.linalg.norm(end - WORLD.camera.center)
     assert abs(weak @ sight) > 0.95  # range, not bearing, is what the camera barely sees
     assert np.sqrt(values[-1]) > 10 * np.sqrt(values[0])
+
+
+def _flight_readings(shape: int, noise: float, frames: int, seed: int):
+    """Noisy readings of a spinning body's flight, and its true rows."""
+    from dataclasses import replace
+
+    from planar_batting_ros.core import camera as camera_model
+    from planar_batting_ros.core.physics import Simulator
+    from planar_batting_ros.core.state import BodyState
+
+    world = replace(WORLD, camera=replace(WORLD.camera, noise_stddev=noise))
+    times = np.arange(frames) / world.camera.rate
+    track = BodyState.from_arrays(4.0, 5.0, 0.3, 0.2, 0.1, 0.8, np.full(frames, shape))
+    Simulator(world, SHAPES).fly(track, times)
+    u_low, u_high, in_front = camera_model.project(SHAPES, track, world.camera)
+    rng = np.random.default_rng(seed)
+    readings = [camera_model.observe(lo, hi, front, world.camera, rng)
+                for lo, hi, front in zip(u_low, u_high, in_front)]
+    return world, track.as_matrix(), readings
+
+
+def test_knowing_the_pose_the_silhouettes_tell_the_shape_when_the_noise_is_small():
+    from planar_batting_ros.experiments.information import shape_posterior_knowing_the_pose
+
+    for shape in range(len(SHAPES)):
+        world, truths, readings = _flight_readings(shape, 1e-3, 100, seed=shape)
+        posterior = shape_posterior_knowing_the_pose(world, SHAPES, truths, readings)
+        assert np.allclose(posterior.sum(axis=1), 1.0)
+        assert posterior[-1, shape] > 0.99, (shape, posterior[-1])
+    # At the world's noise the near-round shapes stay confusable for the same 2 s.
+    world, truths, readings = _flight_readings(0, 0.1, 100, seed=1)
+    posterior = shape_posterior_knowing_the_pose(world, SHAPES, truths, readings)
+    assert posterior[-1, 0] < 0.9
