@@ -11,6 +11,7 @@ moves each rollout with its own.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -47,7 +48,10 @@ class BatMotion:
         return BatMotion(_take(self.theta0, index), _take(self.rate0, index),
                          _take(self.theta1, index), _take(self.rate1, index), self.duration)
 
-    def _coefficients(self):
+    # The motion is immutable, and the physics step asks for its coefficients, table and
+    # largest rate several times per step: computed once per motion.
+    @cached_property
+    def _coefficient_cache(self):
         # theta(s) = c0 + c1 s + c2 s^2 + c3 s^3
         T = self.duration
         d = self.theta1 - self.theta0
@@ -55,13 +59,20 @@ class BatMotion:
         c3 = (-2 * d + (self.rate0 + self.rate1) * T) / T ** 3
         return self.theta0, self.rate0, c2, c3
 
+    def _coefficients(self):
+        return self._coefficient_cache
+
     def coefficient_table(self, count: int) -> np.ndarray:
         """(count, 4) rows (c0, c1, c2, c3) of ``theta(s) = c0 + c1 s + c2 s^2 + c3 s^3``, one
         per body (a shared bat repeated), as compiled kernels take the motion."""
-        coefficients = self._coefficients()
-        if not any(np.ndim(c) for c in coefficients):
-            return np.tile(np.array(coefficients, dtype=float), (count, 1))
-        return np.column_stack(np.broadcast_arrays(*coefficients)).astype(float)
+        tables = self.__dict__.setdefault("_tables", {})
+        if count not in tables:
+            coefficients = self._coefficients()
+            if not any(np.ndim(c) for c in coefficients):
+                tables[count] = np.tile(np.array(coefficients, dtype=float), (count, 1))
+            else:
+                tables[count] = np.column_stack(np.broadcast_arrays(*coefficients)).astype(float)
+        return tables[count]
 
     def angle(self, s):
         c0, c1, c2, c3 = self._coefficients()
@@ -77,6 +88,10 @@ class BatMotion:
 
     def max_rate(self) -> np.ndarray:
         """Largest |theta'| over the step (the rate is quadratic: endpoints or its vertex)."""
+        return self._max_rate
+
+    @cached_property
+    def _max_rate(self) -> np.ndarray:
         _, c1, c2, c3 = self._coefficients()
         T = self.duration
         with np.errstate(divide="ignore", invalid="ignore"):
