@@ -331,3 +331,39 @@ def test_distance_from_a_bat_end_matches_the_dense_outline():
     nearest = np.sqrt(((sim.shapes.outlines[shape] - local[:, None, :]) ** 2).sum(-1)).min(1)
     far = wanted > 0.05
     assert np.allclose(got[far], nearest[far], atol=2e-6)
+
+
+@pytest.mark.parametrize("per_body_bat", [False, True])
+def test_the_broad_phase_keeps_every_pair_that_touches_within_the_step(per_body_bat):
+    """Any (body, feature) pair whose exact gap reaches zero during a step is a candidate."""
+    sim = simulator()
+    rng = np.random.default_rng(21 + per_body_bat)
+    n, T = 3000, 0.05
+    state = BodyState.from_arrays(
+        rng.uniform(-0.5, 9.0, n), rng.uniform(-4.0, 8.5, n), rng.uniform(-np.pi, np.pi, n),
+        rng.uniform(-8, 8, n), rng.uniform(-8, 8, n), rng.uniform(-10, 10, n),
+        rng.integers(0, len(SHAPES), n))
+    if per_body_bat:
+        bat = BatMotion(rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
+                        rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n), T)
+    else:
+        bat = BatMotion(-0.3, 1.0, -0.25, 1.0, T)
+    body, feature = sim._candidates(state, bat)
+    kept = set(zip(body.tolist(), feature.tolist()))
+    touching = set()
+    for s in np.linspace(0.0, T, 101):
+        moved = state.copy()
+        sim.fly(moved, s)
+        theta = bat.angle(s)
+        for one_angle in (np.unique(theta) if not per_body_bat else [None]):
+            if one_angle is None:
+                gaps = np.stack([sim.gaps(moved.take([i]), float(theta[i]))[0]
+                                 for i in range(0, n, 7)])
+                index = np.arange(0, n, 7)
+            else:
+                gaps, index = sim.gaps(moved, float(one_angle)), np.arange(n)
+            live = moved.position[index, 1] >= WORLD.drain_height
+            for i, f in zip(*np.nonzero((gaps <= 0.0) & live[:, None])):
+                touching.add((int(index[i]), int(f)))
+    assert touching, "the inputs should produce contacts"
+    assert touching <= kept, sorted(touching - kept)[:5]
