@@ -32,12 +32,14 @@ import numpy as np
 
 from planar_batting_ros.core.config import WorldConfig, load_world_config
 from planar_batting_ros.core.estimator import EstimatorConfig
+from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, IMPACT_WALL, SERVE
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.errors import PlanarBattingError
 from planar_batting_ros.experiments.information import (
     flight_position_bound,
     shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_start,
 )
 from planar_batting_ros.experiments.lockstep import Run, run_lockstep
 
@@ -45,6 +47,7 @@ IDENTIFIED = 0.9  # posterior of the true shape that counts as identified
 FOUND = 0.1  # [m] best-particle error that counts as found again
 FLIGHT = 2.0  # [s] of flight after which the position error is measured
 SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
+BOUNCE_WINDOW = 3.0  # [s] after the first impact in which a bounce may tell the shape
 
 
 @dataclass
@@ -58,6 +61,10 @@ class ServeRecord:
     # [s] until an observer knowing the pose identifies it from the silhouettes of the
     # impact-free flight (at most SILHOUETTE_WINDOW s); inf when it does not in that window
     pose_known_shape_time: float
+    # [s] until an observer knowing the serve's state (and the bat) identifies it from the
+    # readings up to BOUNCE_WINDOW s after the first impact; inf when it does not by then, nan
+    # without an impact
+    start_known_shape_time: float
     found_time: float  # [s] since the serve until the best particle is within FOUND
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
@@ -91,11 +98,20 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
             world, shapes, np.array([f.truth for f in frames])[window],
             [f.reading for f in frames if f.time - serve.time <= min(first_impact,
                                                                      SILHOUETTE_WINDOW)])
+        start_known = math.nan
+        if math.isfinite(first_impact):
+            reach = elapsed <= first_impact + BOUNCE_WINDOW
+            posterior = shape_posterior_knowing_the_start(
+                Simulator(world, shapes), world, frames[0].truth, frames[0].time,
+                np.array([f.time for f in frames])[reach],
+                [f.reading for f, r in zip(frames, reach) if r], run.bat_history,
+                np.random.default_rng([trial, index]))
+            start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
                              _first(elapsed, p_true >= IDENTIFIED),
                              _first(elapsed[window], oracle[:, shape] >= IDENTIFIED),
-                             _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
-                             math.nan, [])
+                             start_known, _first(elapsed, error <= FOUND), math.nan, math.nan,
+                             math.nan, math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             k = int(np.argmin(np.abs(elapsed - FLIGHT)))
             record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
@@ -150,7 +166,10 @@ def summary(records: list[ServeRecord]) -> dict:
         "median time to identify the shape [s]": _median([r.shape_time for r in records]),
         # Silhouettes barely tell the shapes apart; bounces should (the paper, Sec. VII).
         "shape identified within 3 s of the first impact (serves with one)": _fraction(
-            [r.shape_time <= r.first_impact + 3.0 for r in records
+            [r.shape_time <= r.first_impact + BOUNCE_WINDOW for r in records
+             if math.isfinite(r.first_impact)]),
+        "... by an observer knowing the serve's state": _fraction(
+            [r.start_known_shape_time <= r.first_impact + BOUNCE_WINDOW for r in records
              if math.isfinite(r.first_impact)]),
         "shape identified before the serve ends": _fraction(
             [math.isfinite(r.shape_time) for r in records]),

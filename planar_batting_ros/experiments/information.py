@@ -7,7 +7,13 @@ Two measures, both optimistic for any real estimator:
   (:func:`shape_posterior_knowing_the_pose`). In flight the track does not depend on the
   shape, so silhouettes are all the camera says about it; an observer who must also infer the
   pose knows less (the pose is independent of the shape a priori), so on average it cannot
-  tell the shapes apart sooner.
+  tell the shapes apart sooner;
+- through bounces, the shape posterior of an observer who knows the serve's state exactly and
+  the bat's motion, but not the shape nor the impact noise
+  (:func:`shape_posterior_knowing_the_start`): each shape is simulated from the same start
+  with the world's own physics and noise, and its likelihood of the readings averaged over
+  the noise (Monte Carlo). It sees both the silhouettes and how each shape would have
+  bounced; a filter, which must infer the start too, knows less.
 
 The position bound:
 
@@ -23,11 +29,15 @@ cannot beat this, whatever it does.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resampling import log_mean_exp, normalized_weights
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -87,4 +97,37 @@ def shape_posterior_knowing_the_pose(world: WorldConfig, shapes: ShapeCatalog,
                                                      world.camera, floor)
         weights = np.exp(log_posterior - log_posterior.max())
         posteriors[k] = weights / weights.sum()
+    return posteriors
+
+
+def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
+                                      start: np.ndarray, start_time: float,
+                                      frame_times: np.ndarray, readings: list,
+                                      bat: JointTrack, rng: np.random.Generator,
+                                      samples: int = 64, step: float = 0.005,
+                                      floor: float = camera_model.DEFAULT_FLOOR) -> np.ndarray:
+    """(F, S) posterior over the S shapes after each frame, for an observer who knows the state
+    ``start`` (7,) at ``start_time`` and the bat's motion ``bat``, and starts from a uniform
+    prior. Each shape is simulated ``samples`` times from ``start`` in steps of ``step``
+    (the world's physics period) with the world's impact noise; its likelihood of the readings
+    is the mean over those samples (no resampling: a few seconds of bounces keep enough of
+    them near the truth)."""
+    count = len(simulator.shapes)
+    rows = np.repeat(np.asarray(start, dtype=float)[None, :], count * samples, axis=0)
+    rows[:, 6] = np.repeat(np.arange(count), samples)
+    bodies = BodyState.from_matrix(rows)
+    log_likelihood = np.zeros(count * samples)
+    posteriors = np.empty((len(frame_times), count))
+    time = start_time
+    for k, (frame_time, reading) in enumerate(zip(frame_times, readings)):
+        edges = np.linspace(time, frame_time, math.ceil((frame_time - time) / step - 1e-9) + 1)
+        for t0, t1 in zip(edges[:-1], edges[1:]):
+            simulator.step(bodies, bat.motion(t0, t1), rng)
+        time = max(time, frame_time)
+        u_low, u_high, in_front = camera_model.project(simulator.shapes, bodies, world.camera)
+        log_likelihood += camera_model.log_likelihood(reading, u_low, u_high, in_front,
+                                                      world.camera, floor)
+        per_shape = np.array([log_mean_exp(block) for block in
+                              log_likelihood.reshape(count, samples)])
+        posteriors[k] = normalized_weights(per_shape)
     return posteriors

@@ -55,6 +55,7 @@ class Run:
     snapshots: list[Snapshot] = field(default_factory=list)
     estimator: ParticleFilter | None = None  # the filter as the run left it
     track: JointTrack | None = None
+    bat_history: JointTrack | None = None  # every joint state of the run (no horizon)
 
 
 def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
@@ -73,8 +74,9 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
     camera_rng = np.random.default_rng(camera_seed)
     pf = ParticleFilter(estimator, world, rig.simulator, np.random.default_rng(filter_seed))
     track = JointTrack()
+    history = JointTrack(horizon=math.inf)
     per_frame = max(1, round(1.0 / (world.camera.rate * physics_period)))
-    run = Run(estimator=pf, track=track)
+    run = Run(estimator=pf, track=track, bat_history=history)
     steps = round(duration / physics_period)
     for k in range(steps):
         if kidnaps and rig.time >= kidnaps[0] - 1e-9:
@@ -84,6 +86,7 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
                 run.events.append(event)
         run.events.extend(rig.step(*command(rig.time)))
         track.add(rig.time, rig.joint.theta, rig.joint.rate)
+        history.add(rig.time, rig.joint.theta, rig.joint.rate)
         if (k + 1) % per_frame:
             continue
         truth = None
