@@ -73,8 +73,12 @@ class ServeRecord:
     entropy_jumps: list  # per impact: max entropy in the 0.5 s after minus the value before
 
 
-def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
-                  ) -> list[ServeRecord]:
+def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog,
+                  run_seed: int, observers: dict | None = None) -> list[ServeRecord]:
+    """Per-serve figures of one run. The observers' figures depend on the world's run alone
+    (not on the filter), so ``observers``, if given, keeps them by (run_seed, serve) for
+    other particle counts to reuse."""
+    observers = {} if observers is None else observers
     times = np.array([f.time for f in run.frames])
     entropy = np.array([f.belief.entropy for f in run.frames])
     serves = [e for e in run.events if e.kind == SERVE]
@@ -93,25 +97,15 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         p_true = np.array([f.belief.shape_probability[shape] for f in frames])
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
-        window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
-        oracle = shape_posterior_knowing_the_pose(
-            world, shapes, np.array([f.truth for f in frames])[window],
-            [f.reading for f in frames if f.time - serve.time <= min(first_impact,
-                                                                     SILHOUETTE_WINDOW)])
-        start_known = math.nan
-        if math.isfinite(first_impact):
-            reach = elapsed <= first_impact + BOUNCE_WINDOW
-            posterior = shape_posterior_knowing_the_start(
-                Simulator(world, shapes), world, frames[0].truth, frames[0].time,
-                np.array([f.time for f in frames])[reach],
-                [f.reading for f, r in zip(frames, reach) if r], run.bat_history,
-                np.random.default_rng([trial, index]))
-            start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
+        key = (run_seed, index)
+        if key not in observers:
+            observers[key] = _observer_times(run, frames, elapsed, shape, first_impact, world,
+                                             shapes, np.random.default_rng([run_seed, index]))
+        pose_known, start_known = observers[key]
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
-                             _first(elapsed, p_true >= IDENTIFIED),
-                             _first(elapsed[window], oracle[:, shape] >= IDENTIFIED),
-                             start_known, _first(elapsed, error <= FOUND), math.nan, math.nan,
-                             math.nan, math.nan, [])
+                             _first(elapsed, p_true >= IDENTIFIED), pose_known, start_known,
+                             _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
+                             math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             k = int(np.argmin(np.abs(elapsed - FLIGHT)))
             record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
@@ -131,13 +125,36 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
     return records
 
 
+def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
+                    first_impact: float, world: WorldConfig, shapes: ShapeCatalog,
+                    rng: np.random.Generator) -> tuple[float, float]:
+    """When the two observers of :mod:`.information` identify the shape: the one knowing the
+    pose within the impact-free flight, the one knowing the serve's state within
+    BOUNCE_WINDOW s of the first impact (nan without an impact)."""
+    window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
+    truths = np.array([f.truth for f in frames])
+    readings = [f.reading for f in frames]
+    pose_known = shape_posterior_knowing_the_pose(
+        world, shapes, truths[window], [r for r, w in zip(readings, window) if w])
+    start_known = math.nan
+    if math.isfinite(first_impact):
+        reach = elapsed <= first_impact + BOUNCE_WINDOW
+        posterior = shape_posterior_knowing_the_start(
+            Simulator(world, shapes), world, frames[0].truth, frames[0].time,
+            np.array([f.time for f in frames])[reach],
+            [r for r, w in zip(readings, reach) if w], run.bat_history, rng)
+        start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
+    return _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known
+
+
 def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
     hits = np.flatnonzero(reached)
     return float(elapsed[hits[0]]) if len(hits) else math.inf
 
 
 def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, duration: float,
-             kidnap: float, seed: int, progress=None) -> tuple[list[ServeRecord], list[Run]]:
+             kidnap: float, seed: int, progress=None, observers: dict | None = None
+             ) -> tuple[list[ServeRecord], list[Run]]:
     shapes = ShapeCatalog(density=world.density)
     records, runs = [], []
     for trial in range(trials):
@@ -145,7 +162,7 @@ def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, durati
         run = run_lockstep(world, estimator, duration, seed + trial, kidnap_times=(kidnap,),
                            snapshot_every=5 if trial == 0 else 0)
         runs.append(run)
-        records.extend(serve_records(run, trial, world, shapes))
+        records.extend(serve_records(run, trial, world, shapes, seed + trial, observers))
         if progress:
             progress(trial + 1, trials)
     return records, runs
@@ -244,11 +261,12 @@ def main(argv=None) -> int:
         if args.camera_noise is not None:
             world = replace(world, camera=replace(world.camera, noise_stddev=args.camera_noise))
         world.validate()
+        observers = {}  # the same world runs for every particle count
         for count in args.particles:
             estimator = EstimatorConfig(particle_count=count,
                                         measurement_noise_stddev=world.camera.noise_stddev)
             records, runs = evaluate(world, estimator, args.trials, args.duration, args.kidnap,
-                                     args.seed, progress=_progress)
+                                     args.seed, progress=_progress, observers=observers)
             print(format_summary(summary(records),
                                  f"N = {count} particles, {args.trials} trials, camera noise "
                                  f"{world.camera.noise_stddev:g}"), flush=True)
