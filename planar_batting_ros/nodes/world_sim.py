@@ -9,8 +9,9 @@ Foxglove) and, as they happen, ``world/events``.
 
 Sim time advances at ``real_time_factor`` times wall time (any factor: the node takes as many
 physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Before the first
-step it waits until each topic named in ``wait_for_subscribers`` has a subscriber (or
-``wait_timeout`` passes), so a recorder or an estimator started alongside misses nothing.
+step it waits until each topic named in ``wait_for_subscribers`` has a subscriber (matched to
+its own publisher, for its own topics) or ``wait_timeout`` passes, so a recorder or an
+estimator started alongside misses nothing.
 
 On hardware this node is replaced by the arm driver, which honours the same contract on
 ``joint_states`` and ``bat/joint_command``; nothing downstream reads ``world/*`` except scoring.
@@ -116,7 +117,19 @@ class WorldSim(Node):
         waited = time.monotonic() - self._wait_start
         if waited >= self.wait_timeout or not topics:
             return True
-        return all(self.count_subscribers(t) > 0 for t in topics)
+        # For its own topics the node waits until a subscription is matched to its publisher
+        # (discovered is not enough: a sample written before the match is lost); for others,
+        # until the graph shows a subscriber.
+        own = {p.topic_name: p for p in (self.clock_pub, self.joint_pub, self.object_pub,
+                                         self.pose_pub, self.event_pub)}
+
+        def ready(topic: str) -> bool:
+            publisher = own.get(self.resolve_topic_name(topic))
+            if publisher is not None:
+                return publisher.get_subscription_count() > 0
+            return self.count_subscribers(topic) > 0
+
+        return all(ready(t) for t in topics)
 
     def _tick(self) -> None:
         if self._finished:

@@ -18,22 +18,27 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     node = rclpy_node.node
     deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
     got = {name: [] for name in ("segments", "beliefs", "particles", "poses", "best", "truth")}
+    subscriptions = {}
     for topic, kind, name in [("camera/segment", CameraSegment, "segments"),
                               ("estimator/belief", Belief, "beliefs"),
                               ("estimator/particles", ParticleSet, "particles"),
                               ("estimator/particle_poses", PoseArray, "poses"),
                               ("estimator/best_pose", PoseWithCovarianceStamped, "best"),
                               ("world/object_state", ObjectState, "truth")]:
-        node.create_subscription(kind, topic, got[name].append, deep)
+        subscriptions[topic] = node.create_subscription(kind, topic, got[name].append, deep)
     ros_graph.start_executable("estimator", [
         "--ros-args", "-p", f"particle_count:={PARTICLES}", "-p", "random_seed:=2",
         "-p", "pose_array_size:=50"])
     ros_graph.start_executable("camera")
     ros_graph.wait_for_nodes(["estimator", "camera"], timeout=60)
-    # Every reader (ours and the nodes') must be matched before sim time starts.
+    # Every reader (ours and the nodes') must be there before sim time starts, and ours of the
+    # running nodes' topics matched to their publishers (a message written before the match is
+    # lost); world_sim waits for its own topics' matches itself.
     readers = {"camera/segment": 2, "world/object_state": 2, "joint_states": 1}
+    running = [t for t in subscriptions if t.startswith(("camera/", "estimator/"))]
     assert rclpy_node.spin_until(lambda: all(
-        node.count_subscribers(t) >= n for t, n in readers.items()), timeout=60), \
+        node.count_subscribers(t) >= n for t, n in readers.items()) and all(
+        subscriptions[t].get_publisher_count() >= 1 for t in running), timeout=60), \
         ros_graph.report()
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", "random_seed:=4", "-p", f"duration:={SIM_SECONDS}",
@@ -61,10 +66,10 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     assert len(got["particles"]) == len(got["beliefs"]) == len(got["best"])
     # The PoseArray (for viewers) comes at its default 10 Hz of sim time.
     pose_stamps = np.array([conversions.to_seconds(m.header.stamp) for m in got["poses"]])
-    # (From whenever this node's subscription got its first one: discovery may take a while.)
     # One per 0.1 s at most, and none skipped: the next frame after 0.1 s has one.
     gaps = np.diff(pose_stamps)
-    assert len(pose_stamps) >= 2 and gaps.min() >= 0.1 - 1e-6 and gaps.max() < 0.1 + 0.03
+    assert pose_stamps[0] == segment_stamps[0]
+    assert gaps.min() >= 0.1 - 1e-6 and gaps.max() < 0.1 + 0.03
     assert segment_stamps[-1] - pose_stamps[-1] < 0.1 + 0.03
     for belief in got["beliefs"]:
         assert belief.particle_count == PARTICLES

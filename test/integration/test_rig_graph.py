@@ -43,7 +43,8 @@ class Recorder:
         node.create_subscription(JointState, "joint_states", self.joints.append, deep)
         node.create_subscription(ObjectState, "world/object_state", self.states.append, deep)
         node.create_subscription(WorldEvent, "world/events", self.events.append, deep)
-        node.create_subscription(CameraSegment, "camera/segment", self.segments.append, deep)
+        self.segment_subscription = node.create_subscription(
+            CameraSegment, "camera/segment", self.segments.append, deep)
 
     def sim_time(self):
         return conversions.to_seconds(self.joints[-1].header.stamp) if self.joints else 0.0
@@ -61,9 +62,12 @@ def run_graph(ros_graph, rclpy_node, world_file):
     commands = rclpy_node.node.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
     ros_graph.start_executable("camera", ["--ros-args", "-p", f"world_config:={world_file}",
                                           "-p", "noise_stddev:=0.0"])
-    # world_sim waits for subscribers, but any one will do: make sure the camera's is there.
+    # world_sim waits for subscribers, but any one will do: make sure the camera's is there,
+    # and that this node's segment subscription is matched to the camera (a segment written
+    # before the match is lost).
     assert rclpy_node.spin_until(
-        lambda: rclpy_node.node.count_subscribers("world/object_state") >= 2, timeout=60), \
+        lambda: rclpy_node.node.count_subscribers("world/object_state") >= 2
+        and recorder.segment_subscription.get_publisher_count() >= 1, timeout=60), \
         ros_graph.report()
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", f"world_config:={world_file}", "-p", "random_seed:=5",
