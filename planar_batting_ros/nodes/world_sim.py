@@ -9,9 +9,10 @@ Foxglove) and, as they happen, ``world/events``.
 
 Sim time advances at ``real_time_factor`` times wall time (any factor: the node takes as many
 physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Before the first
-step it waits until each topic named in ``wait_for_subscribers`` has a subscriber (matched to
-its own publisher, for its own topics) or ``wait_timeout`` passes, so a recorder or an
-estimator started alongside misses nothing.
+step it waits until each topic named in ``wait_for_subscribers`` has its subscribers (one, or
+``count`` for an entry ``topic=count``; for its own topics, subscriptions matched to its
+publisher) or ``wait_timeout`` passes, so a recorder or an estimator started alongside misses
+nothing.
 
 On hardware this node is replaced by the arm driver, which honours the same contract on
 ``joint_states`` and ``bat/joint_command``; nothing downstream reads ``world/*`` except scoring.
@@ -69,9 +70,10 @@ class WorldSim(Node):
         self.max_steps_per_tick = declare(self, "max_steps_per_tick", 200,
                                           "physics steps per wall tick at most", low=1,
                                           high=100000)
-        self.wait_topics = declare(self, "wait_for_subscribers", [""],
-                                   "topics that need a subscriber before sim time starts",
-                                   read_only=True)
+        self.wait_topics = _wait_entries(declare(
+            self, "wait_for_subscribers", [""],
+            "topics that need subscribers before sim time starts: 'topic' (one) or "
+            "'topic=count'", read_only=True))
         self.wait_timeout = declare(self, "wait_timeout", 10.0,
                                     "longest wait for those subscribers [s]", low=0.0,
                                     high=3600.0, read_only=True)
@@ -113,23 +115,22 @@ class WorldSim(Node):
         self.command = command
 
     def _ready(self) -> bool:
-        topics = [t for t in self.wait_topics if t]
         waited = time.monotonic() - self._wait_start
-        if waited >= self.wait_timeout or not topics:
+        if waited >= self.wait_timeout or not self.wait_topics:
             return True
-        # For its own topics the node waits until a subscription is matched to its publisher
-        # (discovered is not enough: a sample written before the match is lost); for others,
-        # until the graph shows a subscriber.
+        # For its own topics the node waits until that many subscriptions are matched to its
+        # publisher (discovered is not enough: a sample written before the match is lost); for
+        # others, until the graph shows that many subscribers.
         own = {p.topic_name: p for p in (self.clock_pub, self.joint_pub, self.object_pub,
                                          self.pose_pub, self.event_pub)}
 
-        def ready(topic: str) -> bool:
+        def ready(topic: str, count: int) -> bool:
             publisher = own.get(self.resolve_topic_name(topic))
             if publisher is not None:
-                return publisher.get_subscription_count() > 0
-            return self.count_subscribers(topic) > 0
+                return publisher.get_subscription_count() >= count
+            return self.count_subscribers(topic) >= count
 
-        return all(ready(t) for t in topics)
+        return all(ready(t, n) for t, n in self.wait_topics.items())
 
     def _tick(self) -> None:
         if self._finished:
@@ -164,6 +165,20 @@ class WorldSim(Node):
             return
         self.object_pub.publish(conversions.object_state(row, now, rig.in_play))
         self.pose_pub.publish(conversions.pose_stamped(row, now))
+
+
+def _wait_entries(entries: list[str]) -> dict[str, int]:
+    """{topic: subscribers needed} from 'topic' and 'topic=count' entries (blank ones skipped)."""
+    wanted = {}
+    for entry in (e.strip() for e in entries):
+        if not entry:
+            continue
+        topic, _, count = entry.partition("=")
+        if not topic.strip() or (count and not (count.strip().isdigit() and int(count) >= 1)):
+            raise ConfigError(f"parameter 'wait_for_subscribers' entries must be 'topic' or "
+                              f"'topic=count' with count >= 1, got {entry!r}")
+        wanted[topic.strip()] = int(count) if count else 1
+    return wanted
 
 
 def main(args=None):

@@ -42,7 +42,8 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
         ros_graph.report()
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", "random_seed:=4", "-p", f"duration:={SIM_SECONDS}",
-        "-p", "wait_for_subscribers:=[camera/segment, estimator/belief, world/object_state]"])
+        "-p", "wait_for_subscribers:="
+              "[camera/segment, estimator/belief, world/object_state=2, joint_states]"])
 
     def last_segment_answered():
         if not got["segments"] or not got["beliefs"]:

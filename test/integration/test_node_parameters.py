@@ -12,6 +12,8 @@ CASES = [
     ("world_sim", "real_time_factor:=abc", "'real_time_factor' must be a number"),
     ("world_sim", "use_sim_time:=true", "'use_sim_time' must be false"),
     ("world_sim", "world_config:=/nonexistent/world.yaml", "cannot read world config"),
+    ("world_sim", "wait_for_subscribers:=[camera/segment=0]",
+     "'wait_for_subscribers' entries must be 'topic' or 'topic=count' with count >= 1"),
     ("camera", "rate:=0.0", "'rate' must be a number with a decimal point in [1.0, 1000.0]"),
     ("camera", "noise_stddev:=-0.1", "'noise_stddev' must be"),
     ("estimator", "particle_count:=3", "'particle_count' must be an integer in [10, 1000000]"),

@@ -72,7 +72,7 @@ def run_graph(ros_graph, rclpy_node, world_file):
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", f"world_config:={world_file}", "-p", "random_seed:=5",
         "-p", "impact_noise:=false", "-p", "real_time_factor:=1.0",
-        "-p", "wait_for_subscribers:=[world/events, joint_states, world/object_state]",
+        "-p", "wait_for_subscribers:=[world/events, joint_states, world/object_state=2]",
         "-p", f"duration:={SIM_SECONDS}"])
     deadline = time.monotonic() + 60.0
     while recorder.sim_time() < SIM_SECONDS - 0.01 and time.monotonic() < deadline:
