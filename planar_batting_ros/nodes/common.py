@@ -103,6 +103,12 @@ def run(node_class, args=None) -> None:
         sys.exit(2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # A SIGTERM can shut the context down while the executor is taking a message; rclpy
+        # then raises from the take ("Unable to convert call argument"). After a shutdown
+        # that is the shutdown; before one it is a real error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             if hasattr(node, "close"):
