@@ -51,7 +51,7 @@ class BatMotion:
     # The motion is immutable, and the physics step asks for its coefficients, table and
     # largest rate several times per step: computed once per motion.
     @cached_property
-    def _coefficient_cache(self):
+    def _coefficients(self):
         # theta(s) = c0 + c1 s + c2 s^2 + c3 s^3
         T = self.duration
         d = self.theta1 - self.theta0
@@ -59,15 +59,12 @@ class BatMotion:
         c3 = (-2 * d + (self.rate0 + self.rate1) * T) / T ** 3
         return self.theta0, self.rate0, c2, c3
 
-    def _coefficients(self):
-        return self._coefficient_cache
-
     def coefficient_table(self, count: int) -> np.ndarray:
         """(count, 4) rows (c0, c1, c2, c3) of ``theta(s) = c0 + c1 s + c2 s^2 + c3 s^3``, one
         per body (a shared bat repeated), as compiled kernels take the motion."""
         tables = self.__dict__.setdefault("_tables", {})
         if count not in tables:
-            coefficients = self._coefficients()
+            coefficients = self._coefficients
             if not any(np.ndim(c) for c in coefficients):
                 tables[count] = np.tile(np.array(coefficients, dtype=float), (count, 1))
             else:
@@ -75,15 +72,15 @@ class BatMotion:
         return tables[count]
 
     def angle(self, s):
-        c0, c1, c2, c3 = self._coefficients()
+        c0, c1, c2, c3 = self._coefficients
         return c0 + s * (c1 + s * (c2 + s * c3))
 
     def rate(self, s):
-        _, c1, c2, c3 = self._coefficients()
+        _, c1, c2, c3 = self._coefficients
         return c1 + s * (2 * c2 + 3 * s * c3)
 
     def acceleration(self, s):
-        _, _, c2, c3 = self._coefficients()
+        _, _, c2, c3 = self._coefficients
         return 2 * c2 + 6 * c3 * s
 
     def max_rate(self) -> np.ndarray:
@@ -92,7 +89,7 @@ class BatMotion:
 
     @cached_property
     def _max_rate(self) -> np.ndarray:
-        _, c1, c2, c3 = self._coefficients()
+        _, c1, c2, c3 = self._coefficients
         T = self.duration
         with np.errstate(divide="ignore", invalid="ignore"):
             vertex = np.where(c3 != 0, -c2 / (3 * np.where(c3 != 0, c3, 1.0)), 0.0)

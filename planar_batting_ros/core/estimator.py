@@ -243,15 +243,10 @@ class ParticleFilter:
         return belief
 
     def _predict(self, stamp: float, track: JointTrack) -> None:
-        start = self.time
-        if stamp <= start:
-            return
-        steps = max(1, math.ceil((stamp - start) / self.config.max_prediction_step - 1e-9))
-        edges = np.linspace(start, stamp, steps + 1)
-        for t0, t1 in zip(edges[:-1], edges[1:]):
-            self.simulator.step(self.particles, track.motion(t0, t1), self.rng,
-                                self.config.process_noise_stddev)
-        self.time = stamp
+        self.simulator.step_through(self.particles, track, self.time, stamp,
+                                    self.config.max_prediction_step, self.rng,
+                                    self.config.process_noise_stddev)
+        self.time = max(self.time, stamp)
 
     def _valid(self, reading: CameraReading) -> bool:
         w = self.camera.screen_half_width

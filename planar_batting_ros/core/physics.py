@@ -66,6 +66,7 @@ A body whose centre of mass is below ``drain_height`` has left the table: it onl
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,15 +101,6 @@ def _perp(v: np.ndarray) -> np.ndarray:
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
-
-
-def _rotate(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=1)
-
-
-def _unit(angle: np.ndarray) -> np.ndarray:
-    return np.stack([np.cos(angle), np.sin(angle)], axis=1)
 
 
 @dataclass
@@ -331,6 +323,18 @@ class Simulator:
         result.impacts.body = involved[result.impacts.body]
         return StepResult(result.impacts, closest, result.max_correction)
 
+    def step_through(self, state: BodyState, track, start: float, end: float,
+                     max_step: float, rng: np.random.Generator | None = None,
+                     noise_stddev: float | None = None) -> None:
+        """Advance every body from ``start`` to ``end`` [s] in place, in equal steps of at most
+        ``max_step``, with the bat's motion over each step from ``track`` (anything with
+        ``motion(t0, t1) -> BatMotion``, e.g. a JointTrack); nothing when ``end <= start``."""
+        if end <= start:
+            return
+        edges = np.linspace(start, end, max(1, math.ceil((end - start) / max_step - 1e-9)) + 1)
+        for t0, t1 in zip(edges[:-1], edges[1:]):
+            self.step(state, track.motion(t0, t1), rng, noise_stddev)
+
     def _step_in_contact(self, state, bat, body, feature, rng, sigma, target) -> StepResult:
         """The event loop of :meth:`step` for bodies that have candidate pairs."""
         n, T = len(state), bat.duration
@@ -412,8 +416,7 @@ class Simulator:
             # Jammed bodies: replace their single-contact impulse by the two-contact one.
             other = self._contact(state, t_now, body[partner], feature[partner],
                                   t_now[body[partner]], bat, side)
-            first = _Contact(contact.gap[jam], contact.normal[jam], contact.point[jam],
-                             contact.surface_velocity[jam])
+            first = _take(contact, jam)
             impulse[jam] = 0.0
             bouncing[jam] = False
             self._apply_two_contacts(state, index[jam], first, other)

@@ -29,8 +29,6 @@ cannot beat this, whatever it does.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
@@ -120,9 +118,7 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
     posteriors = np.empty((len(frame_times), count))
     time = start_time
     for k, (frame_time, reading) in enumerate(zip(frame_times, readings)):
-        edges = np.linspace(time, frame_time, math.ceil((frame_time - time) / step - 1e-9) + 1)
-        for t0, t1 in zip(edges[:-1], edges[1:]):
-            simulator.step(bodies, bat.motion(t0, t1), rng)
+        simulator.step_through(bodies, bat, time, frame_time, step, rng)
         time = max(time, frame_time)
         u_low, u_high, in_front = camera_model.project(simulator.shapes, bodies, world.camera)
         log_likelihood += camera_model.log_likelihood(reading, u_low, u_high, in_front,

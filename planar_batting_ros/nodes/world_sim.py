@@ -95,6 +95,9 @@ class WorldSim(Node):
         self.object_pub = self.create_publisher(ObjectState, "world/object_state", SENSOR_QOS)
         self.pose_pub = self.create_publisher(PoseStamped, "world/pose", SENSOR_QOS)
         self.event_pub = self.create_publisher(WorldEvent, "world/events", EVENT_QOS)
+        self._own_publishers = {p.topic_name: p for p in (self.clock_pub, self.joint_pub,
+                                                          self.object_pub, self.pose_pub,
+                                                          self.event_pub)}
         self.create_subscription(JointState, "bat/joint_command", self._on_command, EVENT_QOS)
         self._wall_start = None
         self._wait_start = time.monotonic()
@@ -121,11 +124,8 @@ class WorldSim(Node):
         # For its own topics the node waits until that many subscriptions are matched to its
         # publisher (discovered is not enough: a sample written before the match is lost); for
         # others, until the graph shows that many subscribers.
-        own = {p.topic_name: p for p in (self.clock_pub, self.joint_pub, self.object_pub,
-                                         self.pose_pub, self.event_pub)}
-
         def ready(topic: str, count: int) -> bool:
-            publisher = own.get(self.resolve_topic_name(topic))
+            publisher = self._own_publishers.get(self.resolve_topic_name(topic))
             if publisher is not None:
                 return publisher.get_subscription_count() >= count
             return self.count_subscribers(topic) >= count
