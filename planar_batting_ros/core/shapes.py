@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 BOUNDARY_SAMPLES = 8192
-TABLE_SAMPLES = 4096
+TABLE_SAMPLES = 4096  # a power of two: support_at wraps the table's index with a mask
 
 
 @dataclass(frozen=True)
@@ -254,11 +254,14 @@ WARM_EXPANSIONS = 8  # doublings of that step before the search falls back to th
 @njit(cache=True, inline="always")
 def support_at(h_flat, dh_flat, step, shape, angle):
     """Table row index, fraction and the cubic's h, h' at one body-frame angle."""
-    s = angle / step
-    s -= math.floor(s / TABLE_SAMPLES) * TABLE_SAMPLES
-    i = min(int(s), TABLE_SAMPLES - 1)
-    f = s - i
-    k = shape * (TABLE_SAMPLES + 1) + i
+    # One floor and a mask, multiplications instead of divisions: the evaluation is on the
+    # critical path of every search (a Newton step waits for the previous one's value), and
+    # inlined, 1 / step is hoisted out of the caller's loop.
+    per_step = 1.0 / step
+    s = angle * per_step
+    whole = math.floor(s)
+    f = s - whole
+    k = shape * (TABLE_SAMPLES + 1) + (whole & (TABLE_SAMPLES - 1))
     h0 = h_flat[k]
     d0s, d1s = dh_flat[k] * step, dh_flat[k + 1] * step
     # Cubic Hermite in the form h0 + f (d0' + f (c2 + f c3)), with d' = step * dh. The
@@ -268,7 +271,7 @@ def support_at(h_flat, dh_flat, step, shape, angle):
     c2 = 3.0 * delta - 2.0 * d0s - d1s
     c3 = d0s + d1s - 2.0 * delta
     h = h0 + f * (d0s + f * (c2 + f * c3))
-    dh = (d0s + f * (2.0 * c2 + 3.0 * f * c3)) / step
+    dh = (d0s + f * (2.0 * c2 + 3.0 * f * c3)) * per_step
     return k, f, h, dh
 
 
