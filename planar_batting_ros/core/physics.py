@@ -222,6 +222,24 @@ class Simulator:
                                 BatMotion.hold(bat_angle, 1.0), side)
         return contact.gap.reshape(n, features)
 
+    def overlapping(self, state: BodyState, bat_angle: float) -> np.ndarray:
+        """(N,) bool: the body overlaps a wall or the bat at rest at ``bat_angle``.
+
+        Only the pairs whose bounding circles touch (the broad phase over a step of no
+        duration) are evaluated: drawing a prior of 20,000 bodies checked all of its 80,000
+        pairs with :meth:`gaps`, which made a filter's first frames take 60-170 ms.
+        """
+        body, feature = candidate_pairs(
+            self._geometry, np.ascontiguousarray(state.position),
+            np.ascontiguousarray(state.velocity), state.shape, float(self.config.drain_height),
+            0.0, np.array([float(bat_angle)]), np.zeros(1))
+        gap = self._contact(state, np.zeros(len(state)), body, feature, np.zeros(len(body)),
+                            BatMotion.hold(bat_angle, 1.0), self._bat_side(state, bat_angle),
+                            full=False).gap
+        overlaps = np.zeros(len(state), dtype=bool)
+        overlaps[body[gap < 0.0]] = True
+        return overlaps
+
     def _bat_side(self, state: BodyState, theta) -> np.ndarray:
         """+1 where a body's centre of mass is on the bat's upper side, -1 below."""
         up = -np.sin(theta) * state.position[:, 0] + np.cos(theta) * state.position[:, 1]
@@ -231,7 +249,8 @@ class Simulator:
         """Gap, normal, point and surface velocity of pairs (body, feature) at step time s.
 
         Each body's state is the one at its own time ``t_now[body]``; flight carries it to s.
-        With ``full=False`` only the gap is meaningful (the root search needs nothing else).
+        With ``full=False`` only the gap is meaningful (the root search needs nothing else), and
+        it is exact only up to ``contact_geometry.CLEAR_GAP``, a lower bound above.
         """
         return _Contact(*pair_contacts(self._geometry, self._bodies(state, t_now, bat, side),
                                        body, feature, np.asarray(s, dtype=float), full))
