@@ -43,35 +43,52 @@ TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
 ROOT_TOLERANCE = 1e-11  # contact times are refined until the gap is this small [m]
 ROOT_ITERATIONS = 30
 TIME_TOLERANCE = 1e-12  # [s] a bracket this narrow ends the refinement
+# [m] Gap-only evaluations beyond the bat's ends report the face's value, a lower bound, above
+# this; at least physics.JAM_GAP, so the jam test's answer is the exact gap's.
+CLEAR_GAP = 1e-3
 
 
 @njit(cache=True, inline="always")
-def _pair(world, bodies, b, f, s, full, hint):
-    """(gap, normal x, y, point x, y, feature velocity x, y, tip direction) of body b and
-    feature f at s.
-
-    With ``full`` false only the gap is computed (the root search needs nothing else). ``hint``
-    is the tip direction found for this pair at a nearby time (NaN: none); the one found now,
-    or ``hint`` again, is returned for the next evaluation.
-    """
-    h_flat, dh_flat, step, wall_normal, wall_offset, wall_angle, bat_feature, length, radius, \
-        gx, gy = world
-    position, velocity, angle, spin, shape, t_now, bat, side = bodies
+def _flight(bodies, b, s, gx, gy):
+    """Position and angle of body b at step time s."""
+    position, velocity, angle, spin, _, t_now, _, _ = bodies
     tau = s - t_now[b]
-    px = position[b, 0] + velocity[b, 0] * tau + 0.5 * gx * tau * tau
-    py = position[b, 1] + velocity[b, 1] * tau + 0.5 * gy * tau * tau
-    phi = angle[b] + spin[b] * tau
-    k = shape[b]
-    if f < bat_feature:
-        nx, ny = wall_normal[f, 0], wall_normal[f, 1]
-        a = wall_angle[f] - phi
-        _, _, h, dh = support_at(h_flat, dh_flat, step, k, a)
-        gap = nx * px + ny * py - wall_offset[f] - h
-        if not full:
-            return gap, nx, ny, 0.0, 0.0, 0.0, 0.0, hint
-        cx, cy = _support_point(px, py, phi, a, h, dh)
-        return gap, nx, ny, cx, cy, 0.0, 0.0, hint
+    return (position[b, 0] + velocity[b, 0] * tau + 0.5 * gx * tau * tau,
+            position[b, 1] + velocity[b, 1] * tau + 0.5 * gy * tau * tau,
+            angle[b] + spin[b] * tau)
 
+
+@njit(cache=True, inline="always")
+def _wall_pair(world, bodies, b, f, s, full, hint):
+    """(gap, normal x, y, point x, y, feature velocity x, y, tip direction) of body b and
+    wall f at s.
+
+    With ``full`` false only the gap is computed (the root search needs nothing else); for the
+    bat it is then exact up to :data:`CLEAR_GAP` and a lower bound above. ``hint`` is unused:
+    it keeps the signature of :func:`_bat_pair`, so that one search serves both.
+    """
+    h_flat, dh_flat, step, wall_normal, wall_offset, wall_angle, _, _, _, gx, gy = world
+    px, py, phi = _flight(bodies, b, s, gx, gy)
+    nx, ny = wall_normal[f, 0], wall_normal[f, 1]
+    a = wall_angle[f] - phi
+    _, _, h, dh = support_at(h_flat, dh_flat, step, bodies[4][b], a)
+    gap = nx * px + ny * py - wall_offset[f] - h
+    if not full:
+        return gap, nx, ny, 0.0, 0.0, 0.0, 0.0, hint
+    cx, cy = _support_point(px, py, -nx, -ny, h, dh)
+    return gap, nx, ny, cx, cy, 0.0, 0.0, hint
+
+
+@njit(cache=True, inline="always")
+def _bat_pair(world, bodies, b, f, s, full, hint):
+    """:func:`_wall_pair` for the bat (f is the bat's feature index). ``hint`` is the tip
+    direction found for this pair at a nearby time (NaN: none); the one found now, or ``hint``
+    again, is returned for the next evaluation. Everything is computed whatever ``full`` says:
+    the face's support point decides whether the tip counts."""
+    h_flat, dh_flat, step, _, _, _, _, length, radius, gx, gy = world
+    px, py, phi = _flight(bodies, b, s, gx, gy)
+    k = bodies[4][b]
+    bat, side = bodies[6], bodies[7]
     c0, c1, c2, c3 = bat[b, 0], bat[b, 1], bat[b, 2], bat[b, 3]
     theta = c0 + s * (c1 + s * (c2 + s * c3))
     ax, ay = math.cos(theta), math.sin(theta)
@@ -80,13 +97,25 @@ def _pair(world, bodies, b, f, s, full, hint):
     a = theta - up * (0.5 * math.pi) - phi
     _, _, h, dh = support_at(h_flat, dh_flat, step, k, a)
     gap = nx * px + ny * py - h
-    cx, cy = _support_point(px, py, phi, a, h, dh)
+    cx, cy = _support_point(px, py, -nx, -ny, h, dh)
     reach = cx * ax + cy * ay
     centre_reach = px * ax + py * ay
     near_end = centre_reach < radius[k] or centre_reach > length - radius[k]
     if reach < 0.0 or reach > length or (gap < 0.0 and near_end):
         far = reach > 0.5 * length
         tx, ty = (length * ax, length * ay) if far else (0.0, 0.0)
+        if not full:
+            # Lower bounds of the distance, which serve when they show the pair clear by
+            # CLEAR_GAP and only the gap is wanted (the root search needs exact values only
+            # near a root; the tip search costs ten times the rest): beyond the end, the face's
+            # value (the tip lies on the face's line); with the centre beyond it, the tip's
+            # distance to the bounding circle (the tip is then the segment's point nearest the
+            # centre).
+            bound = gap if reach < 0.0 or reach > length else -math.inf
+            if (centre_reach > length) if far else (centre_reach < 0.0):
+                bound = max(bound, math.hypot(tx - px, ty - py) - radius[k])
+            if bound > CLEAR_GAP:
+                return bound, nx, ny, cx, cy, 0.0, 0.0, hint
         tip_gap, direction = point_distance_from(h_flat, dh_flat, step, tx - px, ty - py, phi,
                                                  k, hint)
         hint = direction
@@ -100,12 +129,11 @@ def _pair(world, bodies, b, f, s, full, hint):
 
 
 @njit(cache=True, inline="always")
-def _support_point(px, py, phi, a, h, dh):
-    """World position of the support point h u(a) + h' u_perp(a) of a body at (px, py, phi)."""
-    lx = h * math.cos(a) - dh * math.sin(a)
-    ly = h * math.sin(a) + dh * math.cos(a)
-    c, s = math.cos(phi), math.sin(phi)
-    return px + c * lx - s * ly, py + s * lx + c * ly
+def _support_point(px, py, wx, wy, h, dh):
+    """World position of the support point of a body at (px, py) in the world direction
+    (wx, wy), from the support value h and slope h' there: ``p + h w + h' w_perp`` (the body
+    frame's ``h u(a) + h' u_perp(a)`` rotated by the body's angle, with no trigonometry)."""
+    return px + h * wx - dh * wy, py + h * wy + dh * wx
 
 
 @njit(cache=True)
@@ -162,10 +190,20 @@ def pair_contacts(world, bodies, body, feature, s, full):
     normal = np.empty((count, 2))
     point = np.empty((count, 2))
     surface_velocity = np.empty((count, 2))
+    bat_feature = world[6]
+    # One loop per kind of feature (here and in first_contacts): numba compiles a loop whose
+    # body holds both kinds' code several times slower, the walls' too (137 ns a wall gap,
+    # against 31 ns in a loop of its own).
     for r in range(count):
-        gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], surface_velocity[r, 0], \
-            surface_velocity[r, 1], _ = _pair(world, bodies, body[r], feature[r], s[r], full,
-                                              math.nan)
+        if feature[r] < bat_feature:
+            gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], \
+                surface_velocity[r, 0], surface_velocity[r, 1], _ = _wall_pair(
+                    world, bodies, body[r], feature[r], s[r], full, math.nan)
+    for r in range(count):
+        if feature[r] == bat_feature:
+            gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], \
+                surface_velocity[r, 0], surface_velocity[r, 1], _ = _bat_pair(
+                    world, bodies, body[r], feature[r], s[r], full, math.nan)
     return gap, normal, point, surface_velocity
 
 
@@ -181,40 +219,54 @@ def first_contacts(world, bodies, body, feature, samples, duration):
     the tolerance, so the bodies touch without measurable overlap. Each evaluation of a pair's
     tip distance starts from the direction of its previous one.
     """
-    t_now = bodies[5]
     hit = np.full(len(body), np.inf)
+    bat_feature = world[6]
     for r in range(len(body)):
-        b, f, n = body[r], feature[r], samples[r]
-        start = t_now[b]
-        t_prev = start
-        g_prev, hint = _gap(world, bodies, b, f, start, math.nan)
-        for k in range(1, n + 1):
-            t = start + (duration - start) * (k / n)
-            g, hint = _gap(world, bodies, b, f, t, hint)
-            if k == 1 and g_prev <= TOUCH_TOLERANCE and g < g_prev:
-                hit[r] = start
-                break
-            if g <= 0.0 and g_prev > 0.0:
-                hit[r] = _refine(world, bodies, b, f, t_prev, g_prev, t, g, hint)
-                break
-            t_prev, g_prev = t, g
+        if feature[r] < bat_feature:
+            hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r], samples[r],
+                                    duration)
+    for r in range(len(body)):
+        if feature[r] == bat_feature:
+            hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r], samples[r],
+                                    duration)
     return hit
 
 
+# The search is inlined with the pair function it is given, so that numba compiles one search
+# per kind of feature with a direct call (a function passed to a compiled one is otherwise an
+# indirect call, and the search took 1.7 times as long).
+
 @njit(cache=True, inline="always")
-def _gap(world, bodies, b, f, s, hint):
+def _first_contact(pair, world, bodies, b, f, n, duration):
+    """First contact time of one pair from n + 1 samples (see :func:`first_contacts`)."""
+    start = bodies[5][b]
+    t_prev = start
+    g_prev, hint = _gap(pair, world, bodies, b, f, start, math.nan)
+    for k in range(1, n + 1):
+        t = start + (duration - start) * (k / n)
+        g, hint = _gap(pair, world, bodies, b, f, t, hint)
+        if k == 1 and g_prev <= TOUCH_TOLERANCE and g < g_prev:
+            return start
+        if g <= 0.0 and g_prev > 0.0:
+            return _refine(pair, world, bodies, b, f, t_prev, g_prev, t, g, hint)
+        t_prev, g_prev = t, g
+    return np.inf
+
+
+@njit(cache=True, inline="always")
+def _gap(pair, world, bodies, b, f, s, hint):
     """(gap, tip direction) of one pair at s, from a tip direction hint."""
-    result = _pair(world, bodies, b, f, s, False, hint)
+    result = pair(world, bodies, b, f, s, False, hint)
     return result[0], result[7]
 
 
-@njit(cache=True)
-def _refine(world, bodies, b, f, lo, g_lo, hi, g_hi, hint):
+@njit(cache=True, inline="always")
+def _refine(pair, world, bodies, b, f, lo, g_lo, hi, g_hi, hint):
     """Illinois regula falsi on a bracket with g_lo > 0 >= g_hi; returns the contact time."""
     kept = 0  # which end the last step moved: +1 hi, -1 lo
     for _ in range(ROOT_ITERATIONS):
         c = min(max(hi - g_hi * (hi - lo) / (g_hi - g_lo), lo), hi)
-        g, hint = _gap(world, bodies, b, f, c, hint)
+        g, hint = _gap(pair, world, bodies, b, f, c, hint)
         if abs(g) <= ROOT_TOLERANCE:
             return c
         if hi - lo <= TIME_TOLERANCE:

@@ -19,7 +19,7 @@ def draw_clear(simulator: Simulator, count: int, bat_angle: float, draw) -> Body
     """Bodies from ``draw(n) -> BodyState``, re-drawing those that overlap anything."""
     state = draw(count)
     for _ in range(MAX_REDRAWS):
-        bad = np.flatnonzero(simulator.gaps(state, bat_angle).min(axis=1) < 0.0)
+        bad = np.flatnonzero(simulator.overlapping(state, bat_angle))
         if not len(bad):
             return state
         state.put(bad, draw(len(bad)))
