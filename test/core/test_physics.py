@@ -13,6 +13,7 @@ import pytest
 
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.contact_geometry import CLEAR_GAP
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -367,3 +368,29 @@ def test_the_broad_phase_keeps_every_pair_that_touches_within_the_step(per_body_
                 touching.add((int(index[i]), int(f)))
     assert touching, "the inputs should produce contacts"
     assert touching <= kept, sorted(touching - kept)[:5]
+
+
+def test_gap_only_evaluations_are_lower_bounds_with_the_exact_sign():
+    """The root search's cheap gaps (full=False) never exceed the exact ones, agree in sign,
+    and are exact up to CLEAR_GAP, for bodies all round the bat's two ends."""
+    sim = simulator()
+    rng = np.random.default_rng(5)
+    n = 4000
+    theta = rng.uniform(-math.pi / 6, math.pi / 6)
+    end = np.where(rng.random(n) < 0.5, 0.0, WORLD.bat.length)
+    along, across = end + rng.uniform(-1.2, 1.2, n), rng.uniform(-1.0, 1.0, n)
+    state = BodyState.from_arrays(
+        along * math.cos(theta) - across * math.sin(theta),
+        along * math.sin(theta) + across * math.cos(theta), rng.uniform(-np.pi, np.pi, n),
+        0.0, 0.0, 0.0, rng.integers(0, len(SHAPES), n))
+    body, feature = np.arange(n), np.full(n, sim.bat_feature)
+    args = (state, np.zeros(n), body, feature, np.zeros(n), BatMotion.hold(theta, 1.0),
+            sim._bat_side(state, theta))
+    exact = sim._contact(*args).gap
+    cheap = sim._contact(*args, full=False).gap
+    assert np.all(cheap <= exact + 1e-12)
+    assert np.array_equal(cheap > 0.0, exact > 0.0)
+    near = exact <= CLEAR_GAP
+    assert near.sum() > 100 and (cheap < exact - 1e-3).sum() > 100  # both cases are exercised
+    assert np.allclose(cheap[near], exact[near], rtol=0.0, atol=1e-12)
+    assert np.array_equal(sim.overlapping(state, theta), sim.gaps(state, theta).min(axis=1) < 0)
