@@ -50,10 +50,10 @@ from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
 from planar_batting_ros.core.config import WorldConfig, require
 from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import (
     SCHEMES,
-    effective_sample_size,
     log_mean_exp,
     normalized_weights,
 )
@@ -269,15 +269,12 @@ class ParticleFilter:
         weights = self.weights if weights is None else weights
         p = self.particles
         best = int(np.argmax(weights))
-        position_mean = weights @ p.position
-        centred = p.position - position_mean
-        covariance = (centred * weights[:, None]).T @ centred
-        phi_mean = math.atan2(weights @ np.sin(p.angle), weights @ np.cos(p.angle))
-        shape_probability = np.bincount(p.shape, weights=weights, minlength=len(self.shapes))
-        mean = np.concatenate([position_mean, [phi_mean], weights @ p.velocity,
-                               [weights @ p.angular_velocity], [np.argmax(shape_probability)]])
+        moments, covariance, shape_probability, ess = weighted_moments(
+            weights, p.position, p.angle, p.velocity, p.angular_velocity, p.shape,
+            len(self.shapes))
+        mean = np.append(moments, np.argmax(shape_probability))
         return Belief(stamp, p.take([best]), mean, covariance, gaussian_entropy(covariance),
-                      shape_probability, effective_sample_size(weights), len(weights),
+                      shape_probability, ess, len(weights),
                       self.rejected_count, self.dropped_count, measured=measured)
 
     # -- resampling, roughening, recovery ---------------------------------------------------

@@ -20,11 +20,6 @@ def log_mean_exp(values: np.ndarray) -> float:
     return float(top + np.log(np.mean(np.exp(values - top))))
 
 
-def effective_sample_size(weights: np.ndarray) -> float:
-    """Kish's effective sample size ``1 / sum(w^2)`` of normalised weights [particles]."""
-    return float(1.0 / np.sum(weights * weights))
-
-
 def systematic_resample(weights: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """Systematic resampling: one uniform offset, ``count`` evenly spaced pointers.
 

@@ -1,9 +1,10 @@
 """Compile the core's numba kernels ahead of use, or load them from numba's on-disk cache.
 
 The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry`), the support
-function and point distance (:mod:`~planar_batting_ros.core.shapes`) and the camera projection
-are compiled on their first call: about 15 s from scratch, about 0.5 s from the cache that
-numba keeps next to the sources (``__pycache__``). A real-time node must not pay that at the
+function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection and
+the particle set's moments (:mod:`~planar_batting_ros.core.moments`) are compiled on their
+first call: about 15 s from scratch, about 0.5 s from the cache that numba keeps next to the
+sources (``__pycache__``). A real-time node must not pay that at the
 first contact, so nodes call :func:`compile_kernels` at start-up, and the install step runs
 ``python -m planar_batting_ros.core.warm_up`` once so that the cache exists before any node
 starts. Every kernel is called here with the argument types the core passes it, so nothing is
@@ -12,9 +13,12 @@ compiled again later.
 
 from __future__ import annotations
 
+import numpy as np
+
 from planar_batting_ros.core import camera
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -40,6 +44,8 @@ def compile_kernels() -> None:
     shapes.support(state.shape, state.angle, order=2)
     shapes.point_distance(state.position + 1.0, state.position, state.angle, state.shape)
     camera.project(shapes, state, config.camera)
+    weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
+                     state.velocity, state.angular_velocity, state.shape, len(shapes))
     _compiled = True
 
 

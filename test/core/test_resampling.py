@@ -5,7 +5,6 @@ import pytest
 
 from planar_batting_ros.core.resampling import (
     SCHEMES,
-    effective_sample_size,
     log_mean_exp,
     normalized_weights,
     systematic_resample,
@@ -44,15 +43,6 @@ def test_schemes_are_unbiased(scheme):
     for _ in range(2000):
         counts += np.bincount(SCHEMES[scheme](weights, 50, rng), minlength=20)
     assert np.allclose(counts / counts.sum(), weights, atol=0.01)
-
-
-def test_effective_sample_size_bounds():
-    rng = np.random.default_rng(3)
-    for _ in range(200):
-        n = int(rng.integers(1, 100))
-        w = normalized_weights(rng.normal(0, 3, n))
-        assert 1.0 - 1e-9 <= effective_sample_size(w) <= n + 1e-9
-    assert effective_sample_size(np.full(10, 0.1)) == pytest.approx(10)
 
 
 def test_log_mean_exp_matches_direct_computation():
