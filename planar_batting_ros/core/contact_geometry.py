@@ -209,7 +209,8 @@ def pair_contacts(world, bodies, body, feature, s, full):
 
 @njit(cache=True)
 def first_contacts(world, bodies, body, feature, samples, duration):
-    """Earliest contact time of each pair in ``[t_now[body], duration]``; inf where none.
+    """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), and
+    of each body over its pairs.
 
     Pair p's gap is sampled at ``samples[p] + 1`` evenly spaced times (dense enough that a
     contact cannot hide between two of them, see ``Simulator._sample_count``). A pair touching
@@ -229,7 +230,10 @@ def first_contacts(world, bodies, body, feature, samples, duration):
         if feature[r] == bat_feature:
             hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r], samples[r],
                                     duration)
-    return hit
+    first = np.full(len(bodies[4]), np.inf)
+    for r in range(len(body)):
+        first[body[r]] = min(first[body[r]], hit[r])
+    return hit, first
 
 
 # The search is inlined with the pair function it is given, so that numba compiles one search

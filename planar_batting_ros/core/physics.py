@@ -83,9 +83,11 @@ from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
 GRAZE_TOLERANCE = 1e-4  # deepest overlap a contact may reach unseen between two samples [m]
-# The radius of curvature entering the dip bound for a spinning body. Flat-sided shapes have
-# larger radii on thin arcs, where a rare missed graze is caught by the end-of-step projection.
-CURVATURE_RADIUS_BOUND = 2.0  # [m]
+# A spinning body's gap to a line bends at omega^2 h'' (h'' = radius of curvature minus h): the
+# dip bound takes each shape's largest |h''|, capped here. The flat-sided shapes exceed the cap
+# on thin arcs (the squircles' |h''| reaches 34-53 m at their nearly flat sides), where a rare
+# missed graze is caught by the end-of-step projection.
+SUPPORT_BEND_CAP = 2.0  # [m]
 MAX_SAMPLES = 32
 PLASTIC_AFTER = 4
 PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
@@ -158,6 +160,7 @@ class Simulator:
         self._wall_offset = np.array([w.offset for w in config.walls])
         # Direction, in the world, of the body's point nearest each wall: minus the wall normal.
         self._wall_support_angle = np.arctan2(-self._wall_normal[:, 1], -self._wall_normal[:, 0])
+        self._support_bend = np.minimum(shapes.max_support_bend, SUPPORT_BEND_CAP)
         self.bat_feature = len(config.walls)
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
         self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
@@ -294,14 +297,15 @@ class Simulator:
         """(P,) samples per pair so that no contact dips more than GRAZE_TOLERANCE unseen."""
         w = np.abs(state.angular_velocity[body])
         radius = self.shapes.radius[state.shape[body]]
-        accel = np.hypot(*self.gravity) + w * w * CURVATURE_RADIUS_BOUND
+        bend = self._support_bend[state.shape[body]]
+        accel = np.hypot(*self.gravity) + w * w * bend
         on_bat = feature == self.bat_feature
         if on_bat.any():
             rate = np.broadcast_to(bat.max_rate(), state.angle.shape)[body]
             alpha = np.broadcast_to(bat.max_acceleration(), state.angle.shape)[body]
             lever = np.hypot(*state.position[body].T) + radius
             speed = np.hypot(*state.velocity[body].T) + w * radius
-            accel = accel + on_bat * (alpha * lever + rate * rate * (lever + CURVATURE_RADIUS_BOUND)
+            accel = accel + on_bat * (alpha * lever + rate * rate * (lever + bend)
                                       + 2 * rate * speed)
         spacing = np.sqrt(8 * GRAZE_TOLERANCE / accel)
         return np.clip(np.ceil(bat.duration / spacing), 1, MAX_SAMPLES).astype(np.intp)
@@ -369,10 +373,8 @@ class Simulator:
             rows = np.flatnonzero(searching)
             if not len(rows):
                 break
-            hit = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
-                                 body[rows], feature[rows], samples[rows], T)
-            first = np.full(n, np.inf)
-            np.minimum.at(first, body[rows], hit)
+            hit, first = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
+                                        body[rows], feature[rows], samples[rows], T)
             winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]
             winner = winner[np.unique(body[winner], return_index=True)[1]]  # one per body
             hitting = body[winner]

@@ -112,7 +112,9 @@ class ShapeCatalog:
     ----------
     mass [kg], inertia about the centre of mass [kg m^2], area [m^2],
     radius : farthest boundary point from the centre of mass [m],
-    min_width : smallest caliper width over all orientations [m].
+    min_width : smallest caliper width over all orientations [m],
+    max_support_bend : largest |h''| over all directions [m] (h'' is the radius of curvature
+    minus h: a body spinning at omega bends its gap to a fixed line at omega^2 h'').
     """
 
     def __init__(self, specs=STANDARD_SHAPES, density: float = 0.0025):
@@ -152,6 +154,7 @@ class ShapeCatalog:
         widths = self._h[:, :TABLE_SAMPLES // 2] + self._h[:, TABLE_SAMPLES // 2:TABLE_SAMPLES]
         self.min_width = widths.min(axis=1)
         self.max_radius = float(self.radius.max())
+        self.max_support_bend = np.abs(self._ddh).max(axis=1)
 
     def __len__(self) -> int:
         return len(self.names)
