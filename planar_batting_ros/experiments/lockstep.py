@@ -9,6 +9,7 @@ readings at the camera rate.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +37,7 @@ class Frame:
     truth: np.ndarray | None  # (7,) x, y, phi, vx, vy, omega, shape
     belief: Belief
     reading: camera_model.CameraReading
+    update_seconds: float = math.nan  # wall time the filter's update took [s]
 
 
 @dataclass
@@ -97,8 +99,9 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
                                            camera_rng)
         else:
             reading = camera_model.CameraReading(False, math.nan, math.nan)
+        started = time.perf_counter()
         belief = pf.update(reading, rig.time, track)
-        frame = Frame(rig.time, truth, belief, reading)
+        frame = Frame(rig.time, truth, belief, reading, time.perf_counter() - started)
         run.frames.append(frame)
         if snapshot_every and len(run.frames) % snapshot_every == 0:
             run.snapshots.append(Snapshot(rig.time, pf.particles.copy(), pf.weights,

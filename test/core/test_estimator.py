@@ -206,3 +206,11 @@ def test_a_reading_impossible_for_every_particle_is_rejected_without_a_floor():
     belief = pf.update(reading_of(FLYING), 0.04, track)
     assert not belief.measured and belief.rejected_count == 1
     assert np.all(np.isfinite(pf.log_weights))
+
+
+def test_the_filter_step_benchmark_runs_at_tiny_size():
+    from planar_batting_ros.bench import filter_step
+
+    figures = filter_step.measure(count=20, warmup=0.2, repeats=1, loop_subset=4)
+    assert figures["count"] == 20 and figures["rate"] > 0 and figures["loop_rate"] > 0
+    assert 0 < figures["run_p50_s"] <= figures["run_p95_s"] <= figures["run_max_s"]
