@@ -208,12 +208,15 @@ def pair_contacts(world, bodies, body, feature, s, full):
 
 
 @njit(cache=True)
-def first_contacts(world, bodies, body, feature, samples, duration):
+def first_contacts(world, bodies, body, feature, samples, speed, duration):
     """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), and
     of each body over its pairs.
 
-    Pair p's gap is sampled at ``samples[p] + 1`` evenly spaced times (dense enough that a
-    contact cannot hide between two of them, see ``Simulator._sample_count``). A pair touching
+    Pair p's gap is sampled from its body's time on, each sample at least ``1 / samples[p]`` of
+    the rest of the step after the last (close enough that a contact cannot hide between two
+    of them, see ``Simulator._sample_count``), and further when the last gap shows that no
+    contact can come sooner: a gap closing at most at ``speed[p]`` (a bound over the rest of the
+    step, ``Simulator._closing_speed``) needs ``g / speed`` to reach zero. A pair touching
     at its start (gap within :data:`TOUCH_TOLERANCE`) and closing is in contact at once;
     otherwise the first sign change is refined by Illinois regula falsi until the gap is within
     :data:`ROOT_TOLERANCE` of zero. The time returned is then the latest with a gap of at most
@@ -225,11 +228,11 @@ def first_contacts(world, bodies, body, feature, samples, duration):
     for r in range(len(body)):
         if feature[r] < bat_feature:
             hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r], samples[r],
-                                    duration)
+                                    speed[r], duration)
     for r in range(len(body)):
         if feature[r] == bat_feature:
             hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r], samples[r],
-                                    duration)
+                                    speed[r], duration)
     first = np.full(len(bodies[4]), np.inf)
     for r in range(len(body)):
         first[body[r]] = min(first[body[r]], hit[r])
@@ -241,19 +244,25 @@ def first_contacts(world, bodies, body, feature, samples, duration):
 # indirect call, and the search took 1.7 times as long).
 
 @njit(cache=True, inline="always")
-def _first_contact(pair, world, bodies, b, f, n, duration):
-    """First contact time of one pair from n + 1 samples (see :func:`first_contacts`)."""
+def _first_contact(pair, world, bodies, b, f, n, speed, duration):
+    """First contact time of one pair (see :func:`first_contacts`)."""
     start = bodies[5][b]
+    spacing = (duration - start) / n
     t_prev = start
     g_prev, hint = _gap(pair, world, bodies, b, f, start, math.nan)
-    for k in range(1, n + 1):
-        t = start + (duration - start) * (k / n)
+    first = True
+    while t_prev < duration:
+        # A gap closing at most at `speed` cannot reach zero sooner than g / speed.
+        ahead = g_prev / speed if g_prev > 0.0 and speed > 0.0 else 0.0
+        t = t_prev + max(spacing, ahead)
+        if t > duration - 1e-3 * spacing:  # the last sample is the step's end, exactly
+            t = duration
         g, hint = _gap(pair, world, bodies, b, f, t, hint)
-        if k == 1 and g_prev <= TOUCH_TOLERANCE and g < g_prev:
+        if first and g_prev <= TOUCH_TOLERANCE and g < g_prev:
             return start
         if g <= 0.0 and g_prev > 0.0:
             return _refine(pair, world, bodies, b, f, t_prev, g_prev, t, g, hint)
-        t_prev, g_prev = t, g
+        t_prev, g_prev, first = t, g, False
     return np.inf
 
 

@@ -161,6 +161,7 @@ class Simulator:
         # Direction, in the world, of the body's point nearest each wall: minus the wall normal.
         self._wall_support_angle = np.arctan2(-self._wall_normal[:, 1], -self._wall_normal[:, 0])
         self._support_bend = np.minimum(shapes.max_support_bend, SUPPORT_BEND_CAP)
+        self._support_slope = shapes.max_support_slope
         self.bat_feature = len(config.walls)
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
         self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
@@ -275,23 +276,34 @@ class Simulator:
                                np.atleast_1d(np.asarray(bat.max_rate(), dtype=float)))
 
     def _reachable(self, state, t_now, body, feature, bat, side):
-        """Mid phase: keep the pairs whose exact gap can close within the step.
-
-        The gap changes no faster than the body's point speed plus the feature's: |v| (plus what
-        gravity adds in the step), the spin of the outline (|omega| + bat rate) r, and the bat's
-        rotation at the reach of the contact, rate (|p| + r + gap).
-        """
-        T = bat.duration
+        """Mid phase: keep the pairs whose exact gap can close within the step."""
         gap = self._contact(state, t_now, body, feature, np.zeros(len(body)), bat, side,
                             full=False).gap
-        radius = self.shapes.radius[state.shape[body]]
-        spin = np.abs(state.angular_velocity[body])
-        speed = np.hypot(*state.velocity[body].T) + np.hypot(*self.gravity) * T + spin * radius
-        rate = np.broadcast_to(bat.max_rate(), state.angle.shape)[body]
-        reach = np.hypot(*state.position[body].T) + radius + np.maximum(gap, 0.0)
-        speed = speed + (feature == self.bat_feature) * rate * (radius + reach)
-        keep = gap <= speed * T + 1e-6
+        keep = gap <= self._closing_speed(state, body, feature, bat) * bat.duration + 1e-6
         return body[keep], feature[keep]
+
+    def _closing_speed(self, state, body, feature, bat) -> np.ndarray:
+        """(P,) bound on how fast each pair's gap can change over the rest of the step [m/s].
+
+        By the envelope theorem the gap's rate is the relative velocity of the feature's and the
+        body's support points along the normal: the body's speed |v| (plus what gravity adds in
+        the step), its outline's spin |omega| |h'| (|h'| is the support point's offset across
+        the normal, at most the shape's largest), and for the bat, turning at ``rate`` at most,
+        its surface's speed at the contact, ``rate`` times the contact's distance from the joint
+        (at most the larger of the bat's length and the body's distance, as far as it gets in
+        the step), and the outline's turn relative to the face, ``rate |h'|``.
+        """
+        T = bat.duration
+        speed = np.hypot(*state.velocity[body].T) + np.hypot(*self.gravity) * T
+        slope = self._support_slope[state.shape[body]]
+        closing = speed + np.abs(state.angular_velocity[body]) * slope
+        on_bat = feature == self.bat_feature
+        if on_bat.any():
+            rate = np.broadcast_to(bat.max_rate(), state.angle.shape)[body]
+            lever = np.maximum(np.hypot(*state.position[body].T) + speed * T,
+                               self.config.bat.length)
+            closing = closing + on_bat * rate * (lever + slope)
+        return closing
 
     def _sample_count(self, state, bat, body, feature) -> np.ndarray:
         """(P,) samples per pair so that no contact dips more than GRAZE_TOLERANCE unseen."""
@@ -374,7 +386,9 @@ class Simulator:
             if not len(rows):
                 break
             hit, first = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
-                                        body[rows], feature[rows], samples[rows], T)
+                                        body[rows], feature[rows], samples[rows],
+                                        self._closing_speed(state, body[rows], feature[rows],
+                                                            bat), T)
             winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]
             winner = winner[np.unique(body[winner], return_index=True)[1]]  # one per body
             hitting = body[winner]

@@ -113,6 +113,8 @@ class ShapeCatalog:
     mass [kg], inertia about the centre of mass [kg m^2], area [m^2],
     radius : farthest boundary point from the centre of mass [m],
     min_width : smallest caliper width over all orientations [m],
+    max_support_slope : largest |h'| over all directions [m] (the support point's offset
+    across the normal: a body spinning at omega moves its gap to a fixed line at omega h'),
     max_support_bend : largest |h''| over all directions [m] (h'' is the radius of curvature
     minus h: a body spinning at omega bends its gap to a fixed line at omega^2 h'').
     """
@@ -154,6 +156,7 @@ class ShapeCatalog:
         widths = self._h[:, :TABLE_SAMPLES // 2] + self._h[:, TABLE_SAMPLES // 2:TABLE_SAMPLES]
         self.min_width = widths.min(axis=1)
         self.max_radius = float(self.radius.max())
+        self.max_support_slope = np.abs(self._dh).max(axis=1)
         self.max_support_bend = np.abs(self._ddh).max(axis=1)
 
     def __len__(self) -> int:

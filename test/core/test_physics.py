@@ -394,3 +394,38 @@ def test_gap_only_evaluations_are_lower_bounds_with_the_exact_sign():
     assert near.sum() > 100 and (cheap < exact - 1e-3).sum() > 100  # both cases are exercised
     assert np.allclose(cheap[near], exact[near], rtol=0.0, atol=1e-12)
     assert np.array_equal(sim.overlapping(state, theta), sim.gaps(state, theta).min(axis=1) < 0)
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_gaps_never_change_faster_than_the_closing_speed_bound(seed):
+    """The contact search skips ahead by gap / closing speed, so the bound must hold: over a
+    step, densely sampled, no pair's exact gap changes faster (spinning, thrown bodies of
+    every shape near the walls and a swinging bat)."""
+    sim = simulator()
+    rng = np.random.default_rng(40 + seed)
+    n, T = 400, 0.05
+    theta = rng.uniform(-0.5, 0.5)
+    along = np.where(rng.random(n) < 0.3, rng.uniform(7.0, 9.0, n), rng.uniform(-0.5, 8.0, n))
+    across = rng.uniform(-1.0, 1.5, n)
+    state = BodyState.from_arrays(
+        along * math.cos(theta) - across * math.sin(theta),
+        along * math.sin(theta) + across * math.cos(theta), rng.uniform(-np.pi, np.pi, n),
+        rng.uniform(-5, 5, n), rng.uniform(-5, 5, n), rng.uniform(-12, 12, n),
+        rng.integers(0, len(SHAPES), n))
+    bat = BatMotion(theta, 1.0, theta + 0.04, 0.6, T)
+    features = sim.bat_feature + 1
+    body, feature = np.repeat(np.arange(n), features), np.tile(np.arange(features), n)
+    bound = sim._closing_speed(state, body, feature, bat).reshape(n, features)
+    times = np.linspace(0.0, T, 201)
+    gaps = []
+    for s in times:
+        moved = state.copy()
+        sim.fly(moved, s)
+        gaps.append(sim.gaps(moved, float(bat.angle(s))))
+    gaps = np.stack(gaps)
+    rates = np.abs(np.diff(gaps, axis=0)) / np.diff(times)[:, None, None]
+    # Where the search relies on it: from a positive gap until the contact.
+    clear = (gaps[:-1] >= 0.0) & (gaps[1:] >= 0.0) & (gaps.min(axis=0) < 0.5)
+    assert clear.sum() > 20000 and (clear & (gaps[1:] < 0.01)).sum() > 100
+    assert np.all(rates[clear] <= np.broadcast_to(bound, rates.shape)[clear] * (1 + 1e-9)
+                  + 1e-9)
