@@ -50,8 +50,10 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
     executor.add_node(node)
     try:
         with launching.ProcessGraph(env) as graph:
+            # Seeded, as world_sim and camera are by default: runs see the same serves.
             graph.start_executable("estimator", ["--ros-args", "-p",
-                                                 f"particle_count:={particles}"])
+                                                 f"particle_count:={particles}", "-p",
+                                                 "random_seed:=2"])
             graph.start_executable("camera")
             graph.wait_for_nodes(["estimator", "camera"], timeout=60)
             graph.start_executable("world_sim", [

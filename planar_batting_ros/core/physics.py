@@ -71,6 +71,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planar_batting_ros.core.approach import closest_distances
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import (
@@ -181,34 +182,15 @@ class Simulator:
         state.angle[index] += state.angular_velocity[index] * tau
 
     def closest_approach(self, position, velocity, duration, target) -> np.ndarray:
-        """Closest distance of each centre of mass to ``target`` over a flight of ``duration``.
-
-        ``|p(s) - target|^2`` is a quartic in s; Newton's method on its derivative, from the
-        minimiser of the straight-line approximation and from 0, T/2 and T, finds the interior
-        minima, and the endpoints bound it. position, velocity (N, 2) [m, m/s]; duration (N,)
-        or scalar [s]; target (2,) [m]. Returns (N,) ndarray [m].
-        """
-        rel = position - np.asarray(target, dtype=float)
-        g = self.gravity
-        duration = np.broadcast_to(np.asarray(duration, dtype=float), rel.shape[:1])
-        speed2 = np.maximum(_dot(velocity, velocity), 1e-30)
-        # The quartic can have two local minima (a parabola passing the target twice): Newton
-        # from four starts, the best one kept, and the endpoints.
-        starts = [np.clip(-_dot(rel, velocity) / speed2, 0.0, duration), np.zeros_like(duration),
-                  0.5 * duration, duration]
-        s = np.concatenate(starts)
-        rel4, vel4, dur4 = (np.concatenate([x] * 4) for x in (rel, velocity, duration))
-        for _ in range(8):
-            p = rel4 + vel4 * s[:, None] + 0.5 * g * (s * s)[:, None]
-            dp = vel4 + g * s[:, None]
-            slope = _dot(p, dp)
-            curvature = np.maximum(_dot(dp, dp) + p @ g, 1e-12)
-            s = np.clip(s - slope / curvature, 0.0, dur4)
-        p = rel4 + vel4 * s[:, None] + 0.5 * g * (s * s)[:, None]
-        end = rel + velocity * duration[:, None] + 0.5 * g * (duration ** 2)[:, None]
-        candidates = np.concatenate([_dot(p, p).reshape(4, -1), _dot(rel, rel)[None],
-                                     _dot(end, end)[None]])
-        return np.sqrt(candidates.min(axis=0))
+        """Closest distance of each centre of mass to ``target`` over a flight of ``duration``
+        (:func:`~planar_batting_ros.core.approach.closest_distances`). position, velocity
+        (N, 2) [m, m/s]; duration (N,) or scalar [s]; target (2,) [m]. Returns (N,) [m]."""
+        position = np.ascontiguousarray(position, dtype=float)
+        return closest_distances(
+            position, np.ascontiguousarray(velocity, dtype=float),
+            np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=float),
+                                                 position.shape[:1])),
+            np.asarray(target, dtype=float), self.gravity)
 
     # -- geometry ---------------------------------------------------------------------------
 

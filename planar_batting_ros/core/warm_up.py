@@ -1,14 +1,14 @@
 """Compile the core's numba kernels ahead of use, or load them from numba's on-disk cache.
 
 The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry`), the support
-function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection and
-the particle set's moments (:mod:`~planar_batting_ros.core.moments`) are compiled on their
-first call: about 15 s from scratch, about 0.5 s from the cache that numba keeps next to the
-sources (``__pycache__``). A real-time node must not pay that at the
-first contact, so nodes call :func:`compile_kernels` at start-up, and the install step runs
-``python -m planar_batting_ros.core.warm_up`` once so that the cache exists before any node
-starts. Every kernel is called here with the argument types the core passes it, so nothing is
-compiled again later.
+function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the
+particle set's moments (:mod:`~planar_batting_ros.core.moments`) and the goal's closest approach
+(:mod:`~planar_batting_ros.core.approach`) are compiled on their first call: about 15 s from
+scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
+real-time node must not pay that at the first contact, so nodes call :func:`compile_kernels` at
+start-up, and the install step runs ``python -m planar_batting_ros.core.warm_up`` once so that
+the cache exists before any node starts. Every kernel is called here with the argument types the
+core passes it, so nothing is compiled again later.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ def compile_kernels() -> None:
     length = config.bat.length
     state = BodyState.from_arrays([3.0, length + 0.1, config.walls[0].start[0] + 0.51],
                                   [0.51, 0.3, 1.0], 0.3, [0.0, 0.0, -0.5], -0.5, 0.2, [0, 2, 4])
-    simulator.step(state, BatMotion(0.0, 0.5, 0.01, 0.5, 0.02), noise_stddev=0.0)
+    simulator.step(state, BatMotion(0.0, 0.5, 0.01, 0.5, 0.02), noise_stddev=0.0,
+                   target=config.goal.center)
     simulator.gaps(state, 0.0)
     shapes.support(state.shape, state.angle, order=2)
     shapes.point_distance(state.position + 1.0, state.position, state.angle, state.shape)
