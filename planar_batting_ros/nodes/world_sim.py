@@ -164,7 +164,10 @@ class WorldSim(Node):
         if row is None:
             return
         self.object_pub.publish(conversions.object_state(row, now, rig.in_play))
-        self.pose_pub.publish(conversions.pose_stamped(row, now))
+        # The standard-tools copy of the state is built only for a reader (RViz, a recorder):
+        # at 200 Hz it was a fifth of the node's publishing.
+        if self.pose_pub.get_subscription_count():
+            self.pose_pub.publish(conversions.pose_stamped(row, now))
 
 
 def _wait_entries(entries: list[str]) -> dict[str, int]:
