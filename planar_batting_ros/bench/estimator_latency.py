@@ -44,8 +44,8 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
                signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"latency_probe_{particles}", context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    node.create_subscription(CameraSegment, "camera/segment", note("segment"), qos)
-    node.create_subscription(Belief, "estimator/belief", note("belief"), qos)
+    probes = [node.create_subscription(CameraSegment, "camera/segment", note("segment"), qos),
+              node.create_subscription(Belief, "estimator/belief", note("belief"), qos)]
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
@@ -56,9 +56,15 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
                                                  "random_seed:=2"])
             graph.start_executable("camera")
             graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+            # Sim time starts only when the probe's own subscriptions are matched: frames
+            # written before the match would be lost to it.
+            matched_by = time.monotonic() + 30
+            while (min(p.get_publisher_count() for p in probes) < 1
+                   and time.monotonic() < matched_by):
+                executor.spin_once(timeout_sec=0.05)
             graph.start_executable("world_sim", [
                 "--ros-args", "-p", f"duration:={seconds}", "-p",
-                "wait_for_subscribers:=[camera/segment, estimator/belief]"])
+                "wait_for_subscribers:=[world/object_state, camera/segment, estimator/belief]"])
             deadline = time.monotonic() + seconds + 60
             while time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
