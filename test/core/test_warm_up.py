@@ -1,20 +1,42 @@
 """The warm-up compiles every kernel with the types the core passes it, so a real-time node
 never compiles (a 15 s stall) at its first contact or frame."""
 
+import importlib
+import pkgutil
+import re
+from pathlib import Path
+
 import numpy as np
 from numba.core.registry import CPUDispatcher
 
-from planar_batting_ros.core import camera, contact_geometry, shapes
+from planar_batting_ros.core import shapes
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import EstimatorConfig
 from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.experiments.lockstep import run_lockstep
 
 
+def _core_modules():
+    import planar_batting_ros.core as core
+    return [importlib.import_module(f"{core.__name__}.{info.name}")
+            for info in pkgutil.iter_modules(core.__path__)]
+
+
 def _kernels():
     return {f"{module.__name__}.{name}": value
-            for module in (shapes, contact_geometry, camera)
-            for name, value in vars(module).items() if isinstance(value, CPUDispatcher)}
+            for module in _core_modules()
+            for name, value in vars(module).items()
+            if isinstance(value, CPUDispatcher) and value.__module__ == module.__name__}
+
+
+def test_the_makefile_recompiles_when_any_file_with_kernels_changes():
+    """numba checks only a kernel's own file for staleness, so the Makefile clears the cache
+    when any of them changes: it must list every core module that defines a kernel."""
+    listed = re.search(r"KERNEL_SOURCES := \$\(addprefix planar_batting_ros/core/,([^)]*)\)",
+                       (Path(__file__).parents[2] / "Makefile").read_text())
+    files = set(listed.group(1).replace("\\", " ").split())
+    defining = {name.rsplit(".", 2)[1] + ".py" for name in _kernels()}
+    assert defining <= files, sorted(defining - files)
 
 
 def test_a_run_after_the_warm_up_compiles_nothing():
