@@ -146,38 +146,55 @@ def _project_many(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle,
     in_front = np.empty(count, dtype=np.bool_)
     for i in range(count):
         rx, ry = position[i, 0] - cx, position[i, 1] - cy
-        r = radius[shape[i]]
+        k = shape[i]
+        r = radius[k]
         in_front[i] = rx > r
         if not in_front[i]:
             u_low[i] = u_high[i] = np.nan
             continue
         rho = math.hypot(rx, ry)
         ratio = r / rho
-        for sign in (1.0, -1.0):  # the upper tangent, then the lower
-            # Body-frame direction of the tangent's outward normal, less delta.
-            base = math.atan2(ry, rx) + sign * (0.5 * math.pi) - angle[i]
-            sin_d, cos_d = sign * ratio, math.sqrt(1.0 - ratio * ratio)
-            delta = sign * math.asin(ratio)
-            # The root lies between the centre's bearing (F = h > 0) and the start (F <= 0);
-            # Newton's iterates are kept in that bracket, which matters only for a body close
-            # to the camera.
-            low, high = min(delta, 0.0), max(delta, 0.0)
-            for _ in range(iterations):
-                _, _, h, dh = support_at(h_flat, dh_flat, step, shape[i], base + delta)
-                delta -= (h - sign * rho * sin_d) / (dh - sign * rho * cos_d)
-                delta = min(max(delta, low), high)
-                sin_d, cos_d = math.sin(delta), math.cos(delta)
-            _, _, h, dh = support_at(h_flat, dh_flat, step, shape[i], base + delta)
-            # The support point relative to the camera, in the frame (e_c, e_c_perp) of the
-            # centre's bearing, and then u = f tan(b_c + beta) with tan(beta) = across / along.
-            along = rho - sign * (h * sin_d + dh * cos_d)
-            across = sign * (h * cos_d - dh * sin_d)
-            u = focal * (ry * along + rx * across) / (rx * along - ry * across)
-            if sign > 0.0:
-                u_high[i] = u
-            else:
-                u_low[i] = u
+        # Body-frame directions of the tangents' outward normals, less delta: the upper
+        # tangent's (+) and the lower's (-). The two searches are stepped together: they are
+        # independent chains of dependent evaluations, which the processor then overlaps
+        # (a fifth faster than one after the other).
+        bearing = math.atan2(ry, rx) - angle[i]
+        upper, lower = bearing + 0.5 * math.pi, bearing - 0.5 * math.pi
+        start, cos_start = math.asin(ratio), math.sqrt(1.0 - ratio * ratio)
+        du, su, cu = start, ratio, cos_start
+        dl, sl, cl = -start, -ratio, cos_start
+        for _ in range(iterations):
+            du, su, cu = _newton_step(h_flat, dh_flat, step, k, upper, 1.0, rho, du, su, cu,
+                                      0.0, start)
+            dl, sl, cl = _newton_step(h_flat, dh_flat, step, k, lower, -1.0, rho, dl, sl, cl,
+                                      -start, 0.0)
+        u_high[i] = _screen_coordinate(h_flat, dh_flat, step, k, upper, 1.0, rho, rx, ry, du,
+                                       su, cu, focal)
+        u_low[i] = _screen_coordinate(h_flat, dh_flat, step, k, lower, -1.0, rho, rx, ry, dl,
+                                      sl, cl, focal)
     return u_low, u_high, in_front
+
+
+@njit(cache=True, inline="always")
+def _newton_step(h_flat, dh_flat, step, k, base, sign, rho, delta, sin_d, cos_d, low, high):
+    """One Newton step on F_s(delta) = h(base + delta) - s rho sin(delta); the iterate is kept
+    in [low, high], between the centre's bearing (F = h > 0) and the start (F <= 0), where the
+    root lies (which matters only for a body close to the camera)."""
+    _, _, h, dh = support_at(h_flat, dh_flat, step, k, base + delta)
+    delta = min(max(delta - (h - sign * rho * sin_d) / (dh - sign * rho * cos_d), low), high)
+    return delta, math.sin(delta), math.cos(delta)
+
+
+@njit(cache=True, inline="always")
+def _screen_coordinate(h_flat, dh_flat, step, k, base, sign, rho, rx, ry, delta, sin_d, cos_d,
+                       focal):
+    """u of the tangent ray through the support point at base + delta: that point relative to
+    the camera, in the frame (e_c, e_c_perp) of the centre's bearing, and then u = f tan(b_c +
+    beta) with tan(beta) = across / along."""
+    _, _, h, dh = support_at(h_flat, dh_flat, step, k, base + delta)
+    along = rho - sign * (h * sin_d + dh * cos_d)
+    across = sign * (h * cos_d - dh * sin_d)
+    return focal * (ry * along + rx * across) / (rx * along - ry * across)
 
 
 def observe(u_low, u_high, in_front, camera: CameraConfig,
