@@ -54,7 +54,6 @@ from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import (
     SCHEMES,
-    log_mean_exp,
     normalized_weights,
 )
 from planar_batting_ros.core.sampling import draw_clear, sample_free_space
@@ -182,7 +181,7 @@ class ParticleFilter:
         self.camera = _camera_with_noise(world, config.measurement_noise_stddev)
         self._resample = SCHEMES[config.resampling]
         self.particles: BodyState | None = None
-        self.log_weights = np.zeros(0)
+        self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None
         self.rejected_count = 0
         self.dropped_count = 0
@@ -229,12 +228,16 @@ class ParticleFilter:
             # that would wipe the set out is treated as bad data.
             self.rejected_count += 1
             return self._summarise(stamp, measured=False)
-        prior = self.log_weights - self.log_weights.max()
-        prior -= math.log(np.exp(prior).sum())
-        injected = self._track_recovery(log_mean_exp(prior + log_likelihood) + math.log(len(prior)))
-        self.log_weights = prior + log_likelihood
-        self.log_weights -= self.log_weights.max()
-        weights = self.weights
+        # Log weights are kept normalised, so one exponentiation gives the posterior weights
+        # and the set's mean likelihood of the reading, sum_i w_i p(reading | i), with them.
+        posterior = self.log_weights + log_likelihood
+        top = posterior.max()
+        weights = np.exp(posterior - top)
+        total = weights.sum()
+        log_evidence = top + math.log(total)
+        injected = self._track_recovery(log_evidence)
+        self.log_weights = posterior - log_evidence
+        weights /= total
         belief = self._summarise(stamp, weights=weights)
         if injected or belief.effective_sample_size < self.config.resample_threshold * len(
                 weights):
