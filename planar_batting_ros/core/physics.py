@@ -13,11 +13,13 @@ waited for:
 2. *Narrow phase.* For each candidate pair the signed gap ``g(s)`` (distance between the body's
    outline and the feature, negative when they overlap) is sampled at times so close that a
    contact cannot hide between two samples (the dip of ``g`` below the chord is at most
-   ``max|g''| ds^2 / 8``, kept below :data:`GRAZE_TOLERANCE`); the first sign change is then
-   refined by the Illinois method to ~1e-12 s. Walls are half-planes (their open ends lie where
-   bodies have already drained); the bat is a segment through the joint at the origin, so its
-   gap is the distance to its face where the body's support point lies along it, and the
-   distance to the nearer tip (:meth:`ShapeCatalog.point_distance`) where it does not.
+   ``max|g''| ds^2 / 8``, kept below :data:`GRAZE_TOLERANCE`), and further apart where the last
+   gap shows that no contact can come sooner (``g`` over a bound on its rate); the first sign
+   change is then refined by the Illinois method to ~1e-12 s. Walls are half-planes (their
+   open ends lie where bodies have already drained); the bat is a segment through the joint
+   at the origin, so its gap is the distance to its face where the body's support point lies
+   along it, and the distance to the nearer tip (:meth:`ShapeCatalog.point_distance`) where
+   it does not.
 3. *Impact.* At the earliest contact of each body the Chatterjee-Ruina impulse of
    :mod:`planar_batting_ros.core.impact` is applied with the relative velocity of the contact
    points (the bat's contact point moves at ``theta_dot x r``), plus the Eq. (6) noise; then
