@@ -73,7 +73,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planar_batting_ros.core.approach import closest_distances
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import (
@@ -81,6 +80,7 @@ from planar_batting_ros.core.contact_geometry import (
     first_contacts,
     pair_contacts,
 )
+from planar_batting_ros.core.flight import closest_distances, fly_bodies
 from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -175,17 +175,17 @@ class Simulator:
     # -- flight -----------------------------------------------------------------------------
 
     def fly(self, state: BodyState, duration, index=slice(None)) -> None:
-        """Exact ballistic flight of the bodies ``index`` by ``duration`` [s], in place."""
-        tau = np.asarray(duration, dtype=float)
-        tau_col = tau[..., None] if tau.ndim else tau
-        state.position[index] += (state.velocity[index] * tau_col
-                                  + 0.5 * self.gravity * tau_col * tau_col)
-        state.velocity[index] += self.gravity * tau_col
-        state.angle[index] += state.angular_velocity[index] * tau
+        """Exact ballistic flight of the bodies ``index`` (a slice, indices or a mask) by
+        ``duration`` [s] (a scalar, or one per body), in place
+        (:func:`~planar_batting_ros.core.flight.fly_bodies`)."""
+        rows = np.arange(len(state))[index]
+        fly_bodies(state.position, state.velocity, state.angle, state.angular_velocity, rows,
+                   np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=float),
+                                                        rows.shape)), self.gravity)
 
     def closest_approach(self, position, velocity, duration, target) -> np.ndarray:
         """Closest distance of each centre of mass to ``target`` over a flight of ``duration``
-        (:func:`~planar_batting_ros.core.approach.closest_distances`). position, velocity
+        (:func:`~planar_batting_ros.core.flight.closest_distances`). position, velocity
         (N, 2) [m, m/s]; duration (N,) or scalar [s]; target (2,) [m]. Returns (N,) [m]."""
         position = np.ascontiguousarray(position, dtype=float)
         return closest_distances(

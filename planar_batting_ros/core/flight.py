@@ -1,10 +1,14 @@
-"""Closest approach of ballistic centres of mass to a point: the goal passes' measure.
+"""Ballistic flight of centres of mass: the exact advance, and the closest approach to a point.
 
-Over a flight ``p(s) = p + v s + g s^2 / 2``, ``|p(s) - target|^2`` is a quartic in s. Newton's
-method on its derivative, from the minimiser of the straight-line approximation and from 0,
-T/2 and T, finds the interior minima (a parabola passing the target twice has two), and the
-endpoints bound it. Compiled (numba), one body at a time: the world steps one body 200 times a
-second, and as numpy passes over arrays of one the search cost half a millisecond a step.
+Between impacts a body's centre of mass follows ``p(s) = p + v s + g s^2 / 2`` and it spins at a
+constant rate. Both are compiled (numba) and loop over the bodies: the filter advances 20,000
+particles every step (as numpy passes over (N, 2) arrays, 0.2 ms a call), and the world asks its
+one body 200 times a second for its closest approach to the goal (as numpy passes over arrays
+of one, half a millisecond a step).
+
+Closest approach: over a flight, ``|p(s) - target|^2`` is a quartic in s. Newton's method on its
+derivative, from the minimiser of the straight-line approximation and from 0, T/2 and T, finds
+the interior minima (a parabola passing the target twice has two), and the endpoints bound it.
 """
 
 from __future__ import annotations
@@ -15,6 +19,19 @@ import numpy as np
 from numba import njit
 
 NEWTON_STEPS = 8
+
+
+@njit(cache=True)
+def fly_bodies(position, velocity, angle, spin, index, duration, gravity):
+    """Advance the bodies ``index[j]`` by ``duration[j]`` [s] of exact flight, in place."""
+    gx, gy = gravity[0], gravity[1]
+    for j in range(len(index)):
+        i, tau = index[j], duration[j]
+        position[i, 0] += velocity[i, 0] * tau + 0.5 * gx * tau * tau
+        position[i, 1] += velocity[i, 1] * tau + 0.5 * gy * tau * tau
+        velocity[i, 0] += gx * tau
+        velocity[i, 1] += gy * tau
+        angle[i] += spin[i] * tau
 
 
 @njit(cache=True)
