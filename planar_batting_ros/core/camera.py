@@ -276,8 +276,15 @@ def log_likelihood(reading: CameraReading, u_low, u_high, in_front, camera: Came
     visible = bool(np.asarray(reading.visible))
     a, b = float(reading.u_min), float(reading.u_max)
     if visible:
-        log_p = np.logaddexp(_log_endpoint(a, lo, camera) + _log_endpoint(b, hi, camera),
-                             _log_endpoint(a, hi, camera) + _log_endpoint(b, lo, camera))
+        direct = _log_endpoint(a, lo, camera) + _log_endpoint(b, hi, camera)
+        w = camera.screen_half_width
+        if -w < a and b < w:
+            # Both endpoints Gaussian: the crossed assignment's log density is the direct one's
+            # less (hi - lo)(b - a) / sigma^2 (>= 0, both pairs sorted), exactly.
+            log_p = direct + np.log1p(np.exp(-(hi - lo) * (b - a) / camera.noise_stddev ** 2))
+        else:
+            log_p = np.logaddexp(direct, _log_endpoint(a, hi, camera)
+                                 + _log_endpoint(b, lo, camera))
         log_p = np.where(in_front, log_p, -np.inf)
     else:
         sigma, w = camera.noise_stddev, camera.screen_half_width
