@@ -260,11 +260,13 @@ class Simulator:
                                np.atleast_1d(np.asarray(bat.max_rate(), dtype=float)))
 
     def _reachable(self, state, t_now, body, feature, bat, side):
-        """Mid phase: keep the pairs whose exact gap can close within the step."""
+        """Mid phase: the pairs whose exact gap can close within the step, and the bound on
+        their gaps' rates (:meth:`_closing_speed`)."""
         gap = self._contact(state, t_now, body, feature, np.zeros(len(body)), bat, side,
                             full=False).gap
-        keep = gap <= self._closing_speed(state, body, feature, bat) * bat.duration + 1e-6
-        return body[keep], feature[keep]
+        speed = self._closing_speed(state, body, feature, bat)
+        keep = gap <= speed * bat.duration + 1e-6
+        return body[keep], feature[keep], speed[keep]
 
     def _closing_speed(self, state, body, feature, bat) -> np.ndarray:
         """(P,) bound on how fast each pair's gap can change over the rest of the step [m/s].
@@ -360,7 +362,7 @@ class Simulator:
         t_now = np.zeros(n)
         closest = np.full(n, np.inf) if target is not None else None
         side = self._bat_side(state, bat.theta0)
-        body, feature = self._reachable(state, t_now, body, feature, bat, side)
+        body, feature, speed = self._reachable(state, t_now, body, feature, bat, side)
         samples = self._sample_count(state, bat, body, feature)
         searching = np.ones(len(body), dtype=bool)
         events = np.zeros(n, dtype=np.intp)
@@ -370,9 +372,8 @@ class Simulator:
             if not len(rows):
                 break
             hit, first = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
-                                        body[rows], feature[rows], samples[rows],
-                                        self._closing_speed(state, body[rows], feature[rows],
-                                                            bat), T)
+                                        body[rows], feature[rows], samples[rows], speed[rows],
+                                        T)
             winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]
             winner = winner[np.unique(body[winner], return_index=True)[1]]  # one per body
             hitting = body[winner]
@@ -384,6 +385,10 @@ class Simulator:
             events[hitting] += 1
             resolved = self._resolve(state, t_now, winner, body, feature, bat, side, rng, sigma,
                                      events[hitting] > PLASTIC_AFTER)
+            # The bound holds for the whole step from each body's state at its start; the
+            # bodies the impacts changed need it again from their new state.
+            changed = np.flatnonzero(np.isin(body, hitting))
+            speed[changed] = self._closing_speed(state, body[changed], feature[changed], bat)
             searching[winner[resolved["settled"]]] = False
             searching[resolved["jammed"]] = False
             impacts.append(resolved["impacts"])
