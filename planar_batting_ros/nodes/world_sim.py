@@ -5,7 +5,12 @@ joint ``bat_joint``) and follows the newest one within the joint's position, vel
 acceleration limits: whatever it is told, it never exceeds them. Every physics period it
 publishes ``/clock``, ``joint_states``, ``world/object_state`` (our ObjectState, ``in_play`` false
 between a drain and the next serve), ``world/pose`` (geometry_msgs/PoseStamped for RViz and
-Foxglove) and, as they happen, ``world/events``.
+Foxglove, built only while it has a reader) and, as they happen, ``world/events``.
+
+The stepping runs in a thread of its own, every ``WALL_TICK`` of wall time; the executor is left
+with the bat commands. As an executor timer, each 5 ms tick cost about 1.3 ms of rclpy's
+wait-set machinery, more than the physics and the publishing together, on a machine whose other
+nodes need the cores.
 
 Sim time advances at ``real_time_factor`` times wall time (any factor: the node takes as many
 physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Before the first
@@ -21,6 +26,7 @@ On hardware this node is replaced by the arm driver, which honours the same cont
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -44,7 +50,7 @@ from planar_batting_ros.nodes.common import (
     seeded_sequence,
 )
 
-WALL_TICK = 0.005  # [s] wall-clock period of the stepping timer
+WALL_TICK = 0.005  # [s] wall-clock period of the stepping thread
 
 
 class WorldSim(Node):
@@ -102,7 +108,11 @@ class WorldSim(Node):
         self._wall_start = None
         self._wait_start = time.monotonic()
         self._finished = False
-        self.create_timer(WALL_TICK, self._tick)
+        self._stop = threading.Event()
+        self._failure: Exception | None = None
+        self._stepper = threading.Thread(target=self._step_loop, name="world_sim stepping",
+                                         daemon=True)
+        self._stepper.start()
         self.get_logger().info(
             f"world_sim: {physics_rate:g} Hz physics at {self.real_time_factor:g}x real time, "
             f"seed {seed}, impact noise {'on' if impact_noise else 'off'}, config {path}")
@@ -131,6 +141,24 @@ class WorldSim(Node):
             return self.count_subscribers(topic) >= count
 
         return all(ready(t, n) for t, n in self.wait_topics.items())
+
+    def _step_loop(self) -> None:
+        try:
+            while not self._stop.wait(WALL_TICK) and self.context.ok():
+                self._tick()
+        except Exception as error:  # noqa: BLE001 - handed to the main thread
+            if self._stop.is_set() or not self.context.ok():
+                return  # a publish interrupted by the shutdown
+            # A failure of the stepping is the node's: shut down, and close() raises it.
+            self._failure = error
+            self.context.try_shutdown()
+
+    def close(self) -> None:
+        """Stop the stepping thread (before the node is destroyed); raise what failed in it."""
+        self._stop.set()
+        self._stepper.join(timeout=5.0)
+        if self._failure is not None:
+            raise self._failure
 
     def _tick(self) -> None:
         if self._finished:
