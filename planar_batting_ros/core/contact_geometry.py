@@ -37,6 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
+from planar_batting_ros.core.flight import ballistic
 from planar_batting_ros.core.shapes import point_distance_from, support_at
 
 TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
@@ -53,9 +54,8 @@ def _flight(bodies, b, s, gx, gy):
     """Position and angle of body b at step time s."""
     position, velocity, angle, spin, _, t_now, _, _ = bodies
     tau = s - t_now[b]
-    return (position[b, 0] + velocity[b, 0] * tau + 0.5 * gx * tau * tau,
-            position[b, 1] + velocity[b, 1] * tau + 0.5 * gy * tau * tau,
-            angle[b] + spin[b] * tau)
+    x, y = ballistic(position[b, 0], position[b, 1], velocity[b, 0], velocity[b, 1], gx, gy, tau)
+    return x, y, angle[b] + spin[b] * tau
 
 
 @njit(cache=True, inline="always")

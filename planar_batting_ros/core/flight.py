@@ -21,14 +21,20 @@ from numba import njit
 NEWTON_STEPS = 8
 
 
+@njit(cache=True, inline="always")
+def ballistic(x, y, vx, vy, gx, gy, tau):
+    """Position after a flight of ``tau`` from (x, y) at velocity (vx, vy) under gravity."""
+    return x + vx * tau + 0.5 * gx * tau * tau, y + vy * tau + 0.5 * gy * tau * tau
+
+
 @njit(cache=True)
 def fly_bodies(position, velocity, angle, spin, index, duration, gravity):
     """Advance the bodies ``index[j]`` by ``duration[j]`` [s] of exact flight, in place."""
     gx, gy = gravity[0], gravity[1]
     for j in range(len(index)):
         i, tau = index[j], duration[j]
-        position[i, 0] += velocity[i, 0] * tau + 0.5 * gx * tau * tau
-        position[i, 1] += velocity[i, 1] * tau + 0.5 * gy * tau * tau
+        position[i, 0], position[i, 1] = ballistic(position[i, 0], position[i, 1],
+                                                   velocity[i, 0], velocity[i, 1], gx, gy, tau)
         velocity[i, 0] += gx * tau
         velocity[i, 1] += gy * tau
         angle[i] += spin[i] * tau
@@ -43,20 +49,17 @@ def closest_distances(position, velocity, duration, target, gravity):
     for i in range(len(duration)):
         rx, ry = position[i, 0] - target[0], position[i, 1] - target[1]
         vx, vy, T = velocity[i, 0], velocity[i, 1], duration[i]
-        ex = rx + vx * T + 0.5 * gx * T * T
-        ey = ry + vy * T + 0.5 * gy * T * T
+        ex, ey = ballistic(rx, ry, vx, vy, gx, gy, T)
         best = min(rx * rx + ry * ry, ex * ex + ey * ey)
         line = -(rx * vx + ry * vy) / max(vx * vx + vy * vy, 1e-30)
         for start in (min(max(line, 0.0), T), 0.0, 0.5 * T, T):
             s = start
             for _ in range(NEWTON_STEPS):
-                px = rx + vx * s + 0.5 * gx * s * s
-                py = ry + vy * s + 0.5 * gy * s * s
+                px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
                 dx, dy = vx + gx * s, vy + gy * s
                 curvature = max(dx * dx + dy * dy + px * gx + py * gy, 1e-12)
                 s = min(max(s - (px * dx + py * dy) / curvature, 0.0), T)
-            px = rx + vx * s + 0.5 * gx * s * s
-            py = ry + vy * s + 0.5 * gy * s * s
+            px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
             best = min(best, px * px + py * py)
         distance[i] = math.sqrt(best)
     return distance
