@@ -14,6 +14,9 @@ being told (as after a drain). Per serve it measures:
 - position error of the best particle after 2 s of flight (serves with no impact in their first
   2 s), next to the Cramér–Rao bound of that flight (:mod:`.information`): no estimator can do
   better than the bound on average;
+- claims: the first time the posterior of any shape reaches 0.9, and whether that shape is the
+  true one. A filter whose posterior is calibrated is right in about 9 of 10 claims; a set that
+  collapsed onto one shape by resampling luck is right about as often as chance (1 in 7);
 - entropy: whether it falls during impact-free flight and rises after impacts;
 - recovery: for re-served objects, the first time the best particle is within 0.1 m.
 
@@ -58,6 +61,8 @@ class ServeRecord:
     shape: int
     first_impact: float  # [s] since the serve; inf when none
     shape_time: float  # [s] since the serve until identified; inf when never
+    claim_time: float  # [s] since the serve until any shape's posterior reaches 0.9; inf: never
+    claim_right: bool  # that first claim was the true shape (False when there was none)
     # [s] until an observer knowing the pose identifies it from the silhouettes of the
     # impact-free flight (at most SILHOUETTE_WINDOW s); inf when it does not in that window
     pose_known_shape_time: float
@@ -65,6 +70,9 @@ class ServeRecord:
     # readings up to BOUNCE_WINDOW s after the first impact; inf when it does not by then, nan
     # without an impact
     start_known_shape_time: float
+    # that observer's first claim in the same window: None without one (or without an impact),
+    # else whether it named the true shape
+    start_known_claim_right: bool | None
     found_time: float  # [s] since the serve until the best particle is within FOUND
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
@@ -94,16 +102,21 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         after = impacts[(impacts > serve.time) & (impacts <= end)]
         first_impact = (after[0] - serve.time) if len(after) else math.inf
         elapsed = np.array([f.time - serve.time for f in frames])
-        p_true = np.array([f.belief.shape_probability[shape] for f in frames])
+        posterior = np.array([f.belief.shape_probability for f in frames])
+        p_true = posterior[:, shape]
+        claim = _first_claim(posterior)
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
         key = (run_seed, index)
         if key not in observers:
             observers[key] = _observer_times(run, frames, elapsed, shape, first_impact, world,
                                              shapes, np.random.default_rng([run_seed, index]))
-        pose_known, start_known = observers[key]
+        pose_known, start_known, start_known_claim = observers[key]
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
-                             _first(elapsed, p_true >= IDENTIFIED), pose_known, start_known,
+                             _first(elapsed, p_true >= IDENTIFIED),
+                             elapsed[claim] if claim is not None else math.inf,
+                             claim is not None and int(np.argmax(posterior[claim])) == shape,
+                             pose_known, start_known, start_known_claim,
                              _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
                              math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
@@ -127,16 +140,17 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
 
 def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
                     first_impact: float, world: WorldConfig, shapes: ShapeCatalog,
-                    rng: np.random.Generator) -> tuple[float, float]:
+                    rng: np.random.Generator) -> tuple[float, float, bool | None]:
     """When the two observers of :mod:`.information` identify the shape: the one knowing the
     pose within the impact-free flight, the one knowing the serve's state within
-    BOUNCE_WINDOW s of the first impact (nan without an impact)."""
+    BOUNCE_WINDOW s of the first impact (nan without an impact); and whether the latter's first
+    claim named the true shape (None without a claim)."""
     window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
     truths = np.array([f.truth for f in frames])
     readings = [f.reading for f in frames]
     pose_known = shape_posterior_knowing_the_pose(
         world, shapes, truths[window], [r for r, w in zip(readings, window) if w])
-    start_known = math.nan
+    start_known, start_known_claim = math.nan, None
     if math.isfinite(first_impact):
         reach = elapsed <= first_impact + BOUNCE_WINDOW
         posterior = shape_posterior_knowing_the_start(
@@ -144,7 +158,17 @@ def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
             np.array([f.time for f in frames])[reach],
             [r for r, w in zip(readings, reach) if w], run.bat_history, rng)
         start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
-    return _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known
+        claim = _first_claim(posterior)
+        if claim is not None:
+            start_known_claim = int(np.argmax(posterior[claim])) == shape
+    return (_first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known,
+            start_known_claim)
+
+
+def _first_claim(posterior: np.ndarray) -> int | None:
+    """Index of the first row of an (F, S) posterior in which some shape reaches IDENTIFIED."""
+    claims = np.flatnonzero(posterior.max(axis=1) >= IDENTIFIED)
+    return int(claims[0]) if len(claims) else None
 
 
 def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
@@ -196,6 +220,14 @@ def summary(records: list[ServeRecord]) -> dict:
             [r.shape_time <= min(r.first_impact, SILHOUETTE_WINDOW) for r in records]),
         "... by an observer knowing the pose": _fraction(
             [math.isfinite(r.pose_known_shape_time) for r in records]),
+        # Calibration: how often the first confident claim names the true shape.
+        "serves in which a shape was claimed (posterior >= 0.9)": _fraction(
+            [math.isfinite(r.claim_time) for r in records]),
+        "... and the first claim was the true shape": _fraction(
+            [r.claim_right for r in records if math.isfinite(r.claim_time)]),
+        "... the observer knowing the serve's state: first claims true": _fraction(
+            [r.start_known_claim_right for r in records
+             if r.start_known_claim_right is not None]),
         "serves with 2 s of flight": len(flights),
         "median best-particle error after 2 s of flight [m]": _median(
             [r.flight_error for r in flights]),
