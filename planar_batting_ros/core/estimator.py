@@ -56,6 +56,7 @@ from planar_batting_ros.core.resampling import (
     SCHEMES,
     normalized_weights,
 )
+from planar_batting_ros.core.roughening import roughen
 from planar_batting_ros.core.sampling import draw_clear, sample_free_space
 from planar_batting_ros.core.state import BodyState
 
@@ -319,17 +320,8 @@ class ParticleFilter:
         n = len(particles)
         if n < 2 or self.config.roughening == 0:
             return
-        scale = self.config.roughening * n ** (-1.0 / 6.0)
-        floor = np.asarray(self.config.roughening_floor)
-        matrix = particles.as_matrix()[:, :6]
-        spread = matrix.std(axis=0)
-        spread[2] = np.std(np.angle(np.exp(1j * (particles.angle - particles.angle[0]))))
-        sigma = np.maximum(scale * spread, floor)
-        jitter = self.rng.standard_normal((n, 6)) * sigma
-        particles.position += jitter[:, 0:2]
-        particles.angle += jitter[:, 2]
-        particles.velocity += jitter[:, 3:5]
-        particles.angular_velocity += jitter[:, 5]
+        roughen(particles, self.config.roughening * n ** (-1.0 / 6.0),
+                np.asarray(self.config.roughening_floor, dtype=float), self.rng)
 
     def _switch_shapes(self, particles: BodyState) -> None:
         switch = self.rng.random(len(particles)) < self.config.shape_switch_probability

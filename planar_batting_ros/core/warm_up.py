@@ -2,7 +2,8 @@
 
 The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry`), the support
 function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the
-particle set's moments (:mod:`~planar_batting_ros.core.moments`) and ballistic flight
+particle set's moments (:mod:`~planar_batting_ros.core.moments`), its roughening
+(:mod:`~planar_batting_ros.core.roughening`) and ballistic flight
 (:mod:`~planar_batting_ros.core.flight`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
 real-time node must not pay that at the first contact, so nodes call :func:`compile_kernels` at
@@ -20,6 +21,7 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.roughening import roughen
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -47,6 +49,7 @@ def compile_kernels() -> None:
     camera.project(shapes, state, config.camera)
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))
+    roughen(state.copy(), 0.1, np.zeros(6), np.random.default_rng(0))
     _compiled = True
 
 
