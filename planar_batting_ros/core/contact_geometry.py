@@ -239,6 +239,52 @@ def first_contacts(world, bodies, body, feature, samples, speed, duration):
     return hit, first
 
 
+@njit(cache=True)
+def closing_speeds(body, feature, bat_feature, position, velocity, angular_velocity, shape,
+                   slope, gravity, duration, max_rate, bat_length):
+    """(P,) bound on how fast each pair's gap can change over a step of ``duration`` [m/s]
+    (derived in ``Simulator._closing_speed``). ``slope`` (S,) each shape's largest |h'|,
+    ``gravity`` its magnitude, ``max_rate`` (n,) each body's bat's largest |theta'|."""
+    speeds = np.empty(len(body))
+    for r in range(len(body)):
+        b = body[r]
+        speed = math.hypot(velocity[b, 0], velocity[b, 1]) + gravity * duration
+        h_slope = slope[shape[b]]
+        closing = speed + abs(angular_velocity[b]) * h_slope
+        if feature[r] == bat_feature:
+            lever = max(math.hypot(position[b, 0], position[b, 1]) + speed * duration,
+                        bat_length)
+            closing += max_rate[b] * (lever + h_slope)
+        speeds[r] = closing
+    return speeds
+
+
+@njit(cache=True)
+def sample_counts(body, feature, bat_feature, position, velocity, angular_velocity, shape,
+                  radius, bend, gravity, duration, max_rate, max_acceleration, tolerance,
+                  max_samples):
+    """(P,) gap samples per pair over a step of ``duration`` so that no contact dips deeper
+    than ``tolerance`` unseen (derived in ``Simulator._sample_count``). ``bend`` (S,) each
+    shape's largest |h''|, ``max_acceleration`` (n,) each body's bat's largest |theta''|."""
+    counts = np.empty(len(body), dtype=np.intp)
+    for r in range(len(body)):
+        b = body[r]
+        w = abs(angular_velocity[b])
+        k = shape[b]
+        accel = gravity + w * w * bend[k]
+        if feature[r] == bat_feature:
+            rate = max_rate[b]
+            lever = math.hypot(position[b, 0], position[b, 1]) + radius[k]
+            speed = math.hypot(velocity[b, 0], velocity[b, 1]) + w * radius[k]
+            accel += (max_acceleration[b] * lever + rate * rate * (lever + bend[k])
+                      + 2.0 * rate * speed)
+        count = 1
+        if accel > 0.0:
+            count = int(math.ceil(duration / math.sqrt(8.0 * tolerance / accel)))
+        counts[r] = min(max(count, 1), max_samples)
+    return counts
+
+
 # The search is inlined with the pair function it is given, so that numba compiles one search
 # per kind of feature with a direct call (a function passed to a compiled one is otherwise an
 # indirect call, and the search took 1.7 times as long).

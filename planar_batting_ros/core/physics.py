@@ -77,8 +77,10 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import (
     candidate_pairs,
+    closing_speeds,
     first_contacts,
     pair_contacts,
+    sample_counts,
 )
 from planar_batting_ros.core.flight import closest_distances, fly_bodies
 from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
@@ -165,6 +167,7 @@ class Simulator:
         self._wall_support_angle = np.arctan2(-self._wall_normal[:, 1], -self._wall_normal[:, 0])
         self._support_bend = np.minimum(shapes.max_support_bend, SUPPORT_BEND_CAP)
         self._support_slope = shapes.max_support_slope
+        self._gravity_norm = float(np.hypot(*self.gravity))
         self.bat_feature = len(config.walls)
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
         self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
@@ -277,36 +280,32 @@ class Simulator:
         the normal, at most the shape's largest), and for the bat, turning at ``rate`` at most,
         its surface's speed at the contact, ``rate`` times the contact's distance from the joint
         (at most the larger of the bat's length and the body's distance, as far as it gets in
-        the step), and the outline's turn relative to the face, ``rate |h'|``.
+        the step), and the outline's turn relative to the face, ``rate |h'|``. Compiled
+        (:func:`~planar_batting_ros.core.contact_geometry.closing_speeds`).
         """
-        T = bat.duration
-        speed = np.hypot(*state.velocity[body].T) + np.hypot(*self.gravity) * T
-        slope = self._support_slope[state.shape[body]]
-        closing = speed + np.abs(state.angular_velocity[body]) * slope
-        on_bat = feature == self.bat_feature
-        if on_bat.any():
-            rate = np.broadcast_to(bat.max_rate(), state.angle.shape)[body]
-            lever = np.maximum(np.hypot(*state.position[body].T) + speed * T,
-                               self.config.bat.length)
-            closing = closing + on_bat * rate * (lever + slope)
-        return closing
+        return closing_speeds(body, feature, self.bat_feature, state.position, state.velocity,
+                              state.angular_velocity, state.shape, self._support_slope,
+                              self._gravity_norm, float(bat.duration), self._per_body(
+                                  bat.max_rate(), len(state)), float(self.config.bat.length))
 
     def _sample_count(self, state, bat, body, feature) -> np.ndarray:
-        """(P,) samples per pair so that no contact dips more than GRAZE_TOLERANCE unseen."""
-        w = np.abs(state.angular_velocity[body])
-        radius = self.shapes.radius[state.shape[body]]
-        bend = self._support_bend[state.shape[body]]
-        accel = np.hypot(*self.gravity) + w * w * bend
-        on_bat = feature == self.bat_feature
-        if on_bat.any():
-            rate = np.broadcast_to(bat.max_rate(), state.angle.shape)[body]
-            alpha = np.broadcast_to(bat.max_acceleration(), state.angle.shape)[body]
-            lever = np.hypot(*state.position[body].T) + radius
-            speed = np.hypot(*state.velocity[body].T) + w * radius
-            accel = accel + on_bat * (alpha * lever + rate * rate * (lever + bend)
-                                      + 2 * rate * speed)
-        spacing = np.sqrt(8 * GRAZE_TOLERANCE / accel)
-        return np.clip(np.ceil(bat.duration / spacing), 1, MAX_SAMPLES).astype(np.intp)
+        """(P,) samples per pair so that no contact dips more than GRAZE_TOLERANCE unseen: a
+        gap's second derivative is at most gravity, the spin's ``omega^2 |h''|`` and, for the
+        bat, its angular acceleration and rate times the lever, ``alpha l + rate^2 (l + |h''|)
+        + 2 rate |v|`` (the relative speed's Coriolis term). Compiled
+        (:func:`~planar_batting_ros.core.contact_geometry.sample_counts`)."""
+        n = len(state)
+        return sample_counts(body, feature, self.bat_feature, state.position, state.velocity,
+                             state.angular_velocity, state.shape, self.shapes.radius,
+                             self._support_bend, self._gravity_norm, float(bat.duration),
+                             self._per_body(bat.max_rate(), n),
+                             self._per_body(bat.max_acceleration(), n), GRAZE_TOLERANCE,
+                             MAX_SAMPLES)
+
+    @staticmethod
+    def _per_body(value, count: int) -> np.ndarray:
+        """A bat's per-step bound, shared or one per body, as (count,) floats."""
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), (count,)))
 
     def step(self, state: BodyState, bat: BatMotion, rng: np.random.Generator | None = None,
              noise_stddev: float | None = None, target=None) -> StepResult:
