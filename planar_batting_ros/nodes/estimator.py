@@ -143,8 +143,9 @@ class Estimator(Node):
             ms = 1e3 * np.asarray(self.latencies)
             # Printed, not logged: at shutdown the logging context may already be gone.
             print(f"estimator: {len(ms)} updates, processing p50 {np.median(ms):.1f} ms, "
-                f"p95 {np.percentile(ms, 95):.1f} ms, {self.filter.rejected_count} readings "
-                f"rejected, {self.filter.dropped_count} dropped", file=sys.stderr, flush=True)
+                  f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms, "
+                  f"{self.filter.rejected_count} readings rejected, "
+                  f"{self.filter.dropped_count} dropped", file=sys.stderr, flush=True)
 
 
 def main(args=None):
