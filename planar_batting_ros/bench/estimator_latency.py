@@ -7,7 +7,9 @@ For each particle count, world_sim, camera and estimator run as real processes o
 subscribes to ``camera/segment`` and ``estimator/belief`` and notes when each arrives (one
 clock, this process's). The latency of a frame is the arrival of its belief minus the arrival of
 its segment; frames whose belief never came are counted as missed. A node that keeps up at
-50 Hz has a p95 below the 20 ms between frames and misses none.
+50 Hz has a p95 below the 20 ms between frames and misses none. Frames later than those 20 ms
+are counted, with the longest run of them in a row: isolated slow updates give short runs, a
+stall or a queue long ones.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import time
 import numpy as np
 
 from planar_batting_ros import launching
+
+FRAME_PERIOD = 0.02  # [s] between camera frames at the default 50 Hz
 
 
 def measure(particles: int, seconds: float, domain_id: int) -> dict:
@@ -84,7 +88,11 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
     frames = sorted(arrivals["segment"])
     latency = np.array([arrivals["belief"][s] - arrivals["segment"][s] for s in frames
                         if s in arrivals["belief"]])
-    return {"particles": particles, "frames": len(frames),
+    late = latency > FRAME_PERIOD
+    # Longest run of consecutive late frames: the run lengths between the on-time ones.
+    runs = np.diff(np.flatnonzero(np.concatenate([[True], ~late, [True]]))) - 1
+    return {"particles": particles, "frames": len(frames), "late": int(late.sum()),
+            "longest_late_run": int(runs.max()) if len(runs) else 0,
             "missed": len(frames) - len(latency),
             "p50_ms": 1e3 * float(np.median(latency)) if len(latency) else float("nan"),
             "p95_ms": 1e3 * float(np.percentile(latency, 95)) if len(latency) else float("nan"),
@@ -104,11 +112,12 @@ def main(argv=None) -> int:
     domain = args.domain_id if args.domain_id is not None else launching.session_domain_id()
     try:
         print(f"{'particles':>10} {'frames':>7} {'missed':>7} {'p50 [ms]':>9} {'p95 [ms]':>9} "
-              f"{'max [ms]':>9}")
+              f"{'max [ms]':>9} {'late':>5} {'in a row':>9}")
         for count in args.particles:
             r = measure(count, args.seconds, domain)
             print(f"{r['particles']:>10} {r['frames']:>7} {r['missed']:>7} {r['p50_ms']:>9.1f} "
-                  f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f}", flush=True)
+                  f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f} {r['late']:>5} "
+                  f"{r['longest_late_run']:>9}", flush=True)
             if r["node"]:
                 print(f"           node: {r['node']}")
     except launching.LaunchError as error:
