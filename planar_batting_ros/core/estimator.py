@@ -347,27 +347,26 @@ class ParticleFilter:
         shapes = len(self.shapes)
 
         def draw(n: int) -> BodyState:
-            u = centre + spread * self.rng.standard_normal(n)
-            x = self.rng.uniform(x_lo, x_hi, n)
-            y = cam.center[1] + (x - cam.center[0]) * u / cam.focal_length
+            slope = (centre + spread * self.rng.standard_normal(n)) / cam.focal_length
+            # Each ray's stretch inside the table, where its y = c_y + (x - c_x) slope lies in
+            # [y_lo, y_hi], drawn from directly: rejecting the draws above or below the table
+            # took a dozen rounds of re-draws.
+            with np.errstate(divide="ignore"):
+                ends = cam.center[0] + (np.array([[y_lo], [y_hi]]) - cam.center[1]) / slope
+            lo = np.maximum(x_lo, ends.min(axis=0))
+            hi = np.minimum(x_hi, ends.max(axis=0))
+            missed = ~(lo < hi)  # a ray past the table: its whole width, as a last resort
+            lo[missed], hi[missed] = x_lo, x_hi
+            x = self.rng.uniform(lo, hi)
             return BodyState.from_arrays(
-                x, y, self.rng.uniform(-math.pi, math.pi, n),
+                x, cam.center[1] + (x - cam.center[0]) * slope,
+                self.rng.uniform(-math.pi, math.pi, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
                 self.rng.uniform(-cfg.prior_spin, cfg.prior_spin, n),
                 self.rng.integers(0, shapes, n))
 
-        def draw_on_table(n: int) -> BodyState:
-            state = draw(n)
-            for _ in range(20):
-                outside = np.flatnonzero((state.position[:, 1] < y_lo)
-                                         | (state.position[:, 1] > y_hi))
-                if not len(outside):
-                    break
-                state.put(outside, draw(len(outside)))
-            return state
-
-        return draw_clear(self.simulator, count, bat_angle, draw_on_table)
+        return draw_clear(self.simulator, count, bat_angle, draw)
 
 
 def _camera_with_noise(world: WorldConfig, stddev: float):

@@ -16,13 +16,20 @@ MAX_REDRAWS = 100
 
 
 def draw_clear(simulator: Simulator, count: int, bat_angle: float, draw) -> BodyState:
-    """Bodies from ``draw(n) -> BodyState``, re-drawing those that overlap anything."""
+    """Bodies from ``draw(n) -> BodyState``, re-drawing those that overlap anything.
+
+    Each round checks only the bodies the last one re-drew: the others are clear already. (A
+    filter's first frames draw half its set from the readings, and checking all 10,000 bodies
+    in each of the seven or so rounds took three quarters of the 7 ms.)
+    """
     state = draw(count)
+    drawn = np.arange(count)
     for _ in range(MAX_REDRAWS):
-        bad = np.flatnonzero(simulator.overlapping(state, bat_angle))
+        bad = drawn[simulator.overlapping(state.take(drawn), bat_angle)]
         if not len(bad):
             return state
         state.put(bad, draw(len(bad)))
+        drawn = bad
     raise RuntimeError("could not place bodies clear of the walls and the bat")
 
 

@@ -148,6 +148,30 @@ def test_impacts_spread_a_converged_set():
     assert after > before + 1.0
 
 
+@pytest.mark.parametrize("centre", [0.53, -0.2, 0.0])
+def test_draws_from_a_reading_lie_on_its_ray_inside_the_table(centre):
+    """Recovery's fresh particles: clear of everything, on the table, their centres seen at the
+    reading's centre with its noise, spread along the whole stretch of the ray on the table
+    (at 0.53 the ray leaves through the ceiling, at -0.2 through the drain's height)."""
+    pf = make_filter(seed=4)
+    half = 0.06
+    bodies = pf.draw_from_reading(CameraReading(True, centre - half, centre + half), 5000, 0.2)
+    x, y = bodies.position.T
+    x_lo, x_hi, y_lo, y_hi = WORLD.table_box()
+    cam = pf.camera
+    assert np.all((x_lo <= x) & (x <= x_hi) & (y_lo <= y) & (y <= y_hi))
+    assert not pf.simulator.overlapping(bodies, 0.2).any()
+    u = cam.focal_length * (y - cam.center[1]) / (x - cam.center[0])
+    spread = cam.noise_stddev / math.sqrt(2.0)
+    # (Draws that would overlap the bat or a wall are re-drawn, which shifts the mean a little.)
+    assert abs(u.mean() - centre) < 0.25 * spread and abs(u.std() - spread) < 0.1 * spread
+    # The stretch of the centre's ray on the table, against the draws' extent along x.
+    ends = cam.center[0] + (np.array([y_lo, y_hi]) - cam.center[1]) * cam.focal_length / centre \
+        if centre else np.array([-np.inf, np.inf])
+    reach = min(x_hi, ends.max()) - max(x_lo, ends.min())
+    assert np.ptp(x) > 0.8 * reach
+
+
 def test_filter_behaviour_over_serves():
     """On the rig's serves: entropy falls in flight and rises after impacts (paper, Fig. 4)."""
     records, _ = evaluate(WORLD, EstimatorConfig(particle_count=300), trials=3, duration=6.0,
