@@ -61,6 +61,9 @@ from planar_batting_ros.core.sampling import draw_clear, sample_free_space
 from planar_batting_ros.core.state import BodyState
 
 PROJECTION_ITERATIONS = 1
+# Rounds of re-drawing a fresh particle's bearing and range until it is on the table; a
+# reading whose rays barely cross the table leaves the rest to draw_clear's rejection.
+ON_TABLE_ROUNDS = 20
 # Regularises Sigma in Eq. (11) so a collapsed set gives a finite entropy [m^2].
 ENTROPY_EPSILON = 1e-6
 
@@ -347,19 +350,21 @@ class ParticleFilter:
         shapes = len(self.shapes)
 
         def draw(n: int) -> BodyState:
-            slope = (centre + spread * self.rng.standard_normal(n)) / cam.focal_length
-            # Each ray's stretch inside the table, where its y = c_y + (x - c_x) slope lies in
-            # [y_lo, y_hi], drawn from directly: rejecting the draws above or below the table
-            # took a dozen rounds of re-draws.
-            with np.errstate(divide="ignore"):
-                ends = cam.center[0] + (np.array([[y_lo], [y_hi]]) - cam.center[1]) / slope
-            lo = np.maximum(x_lo, ends.min(axis=0))
-            hi = np.minimum(x_hi, ends.max(axis=0))
-            missed = ~(lo < hi)  # a ray past the table: its whole width, as a last resort
-            lo[missed], hi[missed] = x_lo, x_hi
-            x = self.rng.uniform(lo, hi)
+            # A bearing and a range along its ray, re-drawn (both) while the point is above or
+            # below the table, so that bearings are weighted by their ray's stretch on the
+            # table, as the uniform prior over its area asks. Only these two arrays go round
+            # the rejection: re-drawing whole states took a dozen rounds of seven arrays.
+            u, x = np.empty(n), np.empty(n)
+            redo = np.arange(n)
+            for _ in range(ON_TABLE_ROUNDS):
+                u[redo] = centre + spread * self.rng.standard_normal(len(redo))
+                x[redo] = self.rng.uniform(x_lo, x_hi, len(redo))
+                y = cam.center[1] + (x[redo] - cam.center[0]) * u[redo] / cam.focal_length
+                redo = redo[(y < y_lo) | (y > y_hi)]
+                if not len(redo):
+                    break
             return BodyState.from_arrays(
-                x, cam.center[1] + (x - cam.center[0]) * slope,
+                x, cam.center[1] + (x - cam.center[0]) * u / cam.focal_length,
                 self.rng.uniform(-math.pi, math.pi, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
