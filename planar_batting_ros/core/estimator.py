@@ -346,23 +346,10 @@ class ParticleFilter:
                                      cfg.prior_speed, cfg.prior_spin)
         centre = 0.5 * (float(reading.u_min) + float(reading.u_max))
         spread = cam.noise_stddev / math.sqrt(2.0)
-        x_lo, x_hi, y_lo, y_hi = self.world.table_box()
         shapes = len(self.shapes)
 
         def draw(n: int) -> BodyState:
-            # A bearing and a range along its ray, re-drawn (both) while the point is above or
-            # below the table, so that bearings are weighted by their ray's stretch on the
-            # table, as the uniform prior over its area asks. Only these two arrays go round
-            # the rejection: re-drawing whole states took a dozen rounds of seven arrays.
-            u, x = np.empty(n), np.empty(n)
-            redo = np.arange(n)
-            for _ in range(ON_TABLE_ROUNDS):
-                u[redo] = centre + spread * self.rng.standard_normal(len(redo))
-                x[redo] = self.rng.uniform(x_lo, x_hi, len(redo))
-                y = cam.center[1] + (x[redo] - cam.center[0]) * u[redo] / cam.focal_length
-                redo = redo[(y < y_lo) | (y > y_hi)]
-                if not len(redo):
-                    break
+            u, x = draw_on_rays(centre, spread, n, cam, self.world.table_box(), self.rng)
             return BodyState.from_arrays(
                 x, cam.center[1] + (x - cam.center[0]) * u / cam.focal_length,
                 self.rng.uniform(-math.pi, math.pi, n),
@@ -372,6 +359,33 @@ class ParticleFilter:
                 self.rng.integers(0, shapes, n))
 
         return draw_clear(self.simulator, count, bat_angle, draw)
+
+
+def draw_on_rays(centre: float, spread: float, count: int, camera, box,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Bearings and ranges of ``count`` points on the table seen near screen coordinate
+    ``centre``: the bearing ``u ~ N(centre, spread)``, the range ``x`` uniform over the table's
+    width, both re-drawn while the point ``(x, c_y + (x - c_x) u / f)`` is above or below the
+    table (``box``: x_low, x_high, y_low, y_high), for at most ON_TABLE_ROUNDS rounds. So a
+    bearing is weighted by the length of its ray's stretch on the table and the range is
+    uniform along that stretch. (The uniform prior over the table's area would also weight
+    each point by its distance from the camera; these draws only propose, and the readings
+    that follow weigh them.) Only these two arrays go round the rejection: re-drawing whole
+    states took a dozen rounds of seven.
+
+    Returns ``(u, x)``, (count,) each [screen units, m].
+    """
+    x_lo, x_hi, y_lo, y_hi = box
+    u, x = np.empty(count), np.empty(count)
+    redo = np.arange(count)
+    for _ in range(ON_TABLE_ROUNDS):
+        u[redo] = centre + spread * rng.standard_normal(len(redo))
+        x[redo] = rng.uniform(x_lo, x_hi, len(redo))
+        y = camera.center[1] + (x[redo] - camera.center[0]) * u[redo] / camera.focal_length
+        redo = redo[(y < y_lo) | (y > y_hi)]
+        if not len(redo):
+            break
+    return u, x
 
 
 def _camera_with_noise(world: WorldConfig, stddev: float):

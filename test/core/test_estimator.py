@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import multivariate_normal
+from scipy.stats import kstest, multivariate_normal, norm
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.bat import BatMotion
@@ -15,6 +15,7 @@ from planar_batting_ros.core.estimator import (
     ENTROPY_EPSILON,
     EstimatorConfig,
     ParticleFilter,
+    draw_on_rays,
     gaussian_entropy,
 )
 from planar_batting_ros.core.joint_track import JointTrack
@@ -170,6 +171,33 @@ def test_draws_from_a_reading_lie_on_its_ray_inside_the_table(centre):
         if centre else np.array([-np.inf, np.inf])
     reach = min(x_hi, ends.max()) - max(x_lo, ends.min())
     assert np.ptp(x) > 0.8 * reach
+
+
+def _stretch_on_table(u, camera, box):
+    """Ends of each bearing's ray on the table: x where it crosses y_low and y_high."""
+    x_lo, x_hi, y_lo, y_hi = box
+    with np.errstate(divide="ignore"):
+        ends = camera.center[0] + (np.array([[y_lo], [y_hi]]) - camera.center[1]) \
+            * camera.focal_length / u
+    return np.maximum(x_lo, ends.min(axis=0)), np.minimum(x_hi, ends.max(axis=0))
+
+
+@pytest.mark.parametrize("centre", [0.53, -0.75])
+def test_fresh_bearings_are_weighted_by_their_rays_stretch_on_the_table(centre):
+    """Bearing and range drawn together and kept on the table: the bearing's density is the
+    Gaussian times its ray's length on the table, the range uniform along it (a bearing drawn
+    from the Gaussian alone, then a range on its stretch, fails the first). At 0.53 the rays
+    leave the table through the ceiling, at -0.75 below the drain height."""
+    camera, box = WORLD.camera, WORLD.table_box()
+    spread = camera.noise_stddev / math.sqrt(2.0)
+    u, x = draw_on_rays(centre, spread, 40000, camera, box, np.random.default_rng(6))
+    grid = np.linspace(centre - 6 * spread, centre + 6 * spread, 20001)
+    lo, hi = _stretch_on_table(grid, camera, box)
+    density = norm.pdf(grid, centre, spread) * np.maximum(hi - lo, 0.0)
+    cdf = np.cumsum(density) / density.sum()
+    assert kstest(u, lambda v: np.interp(v, grid, cdf)).pvalue > 1e-3
+    lo, hi = _stretch_on_table(u, camera, box)
+    assert kstest((x - lo) / (hi - lo), "uniform").pvalue > 1e-3
 
 
 def test_filter_behaviour_over_serves():
