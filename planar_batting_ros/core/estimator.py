@@ -346,12 +346,13 @@ class ParticleFilter:
                                      cfg.prior_speed, cfg.prior_spin)
         centre = 0.5 * (float(reading.u_min) + float(reading.u_max))
         spread = cam.noise_stddev / math.sqrt(2.0)
+        box = self.world.table_box()
         shapes = len(self.shapes)
 
         def draw(n: int) -> BodyState:
-            u, x = draw_on_rays(centre, spread, n, cam, self.world.table_box(), self.rng)
+            u, x = draw_on_rays(centre, spread, n, cam, box, self.rng)
             return BodyState.from_arrays(
-                x, cam.center[1] + (x - cam.center[0]) * u / cam.focal_length,
+                x, _ray_height(cam, u, x),
                 self.rng.uniform(-math.pi, math.pi, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
                 self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
@@ -381,11 +382,16 @@ def draw_on_rays(centre: float, spread: float, count: int, camera, box,
     for _ in range(ON_TABLE_ROUNDS):
         u[redo] = centre + spread * rng.standard_normal(len(redo))
         x[redo] = rng.uniform(x_lo, x_hi, len(redo))
-        y = camera.center[1] + (x[redo] - camera.center[0]) * u[redo] / camera.focal_length
+        y = _ray_height(camera, u[redo], x[redo])
         redo = redo[(y < y_lo) | (y > y_hi)]
         if not len(redo):
             break
     return u, x
+
+
+def _ray_height(camera, u, x):
+    """y at range x of the camera ray of screen coordinate u."""
+    return camera.center[1] + (x - camera.center[0]) * u / camera.focal_length
 
 
 def _camera_with_noise(world: WorldConfig, stddev: float):

@@ -183,19 +183,16 @@ class Simulator:
         (:func:`~planar_batting_ros.core.flight.fly_bodies`)."""
         rows = np.arange(len(state))[index]
         fly_bodies(state.position, state.velocity, state.angle, state.angular_velocity, rows,
-                   np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=float),
-                                                        rows.shape)), self.gravity)
+                   self._per_body(duration, len(rows)), self.gravity)
 
     def closest_approach(self, position, velocity, duration, target) -> np.ndarray:
         """Closest distance of each centre of mass to ``target`` over a flight of ``duration``
         (:func:`~planar_batting_ros.core.flight.closest_distances`). position, velocity
         (N, 2) [m, m/s]; duration (N,) or scalar [s]; target (2,) [m]. Returns (N,) [m]."""
         position = np.ascontiguousarray(position, dtype=float)
-        return closest_distances(
-            position, np.ascontiguousarray(velocity, dtype=float),
-            np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=float),
-                                                 position.shape[:1])),
-            np.asarray(target, dtype=float), self.gravity)
+        return closest_distances(position, np.ascontiguousarray(velocity, dtype=float),
+                                 self._per_body(duration, len(position)),
+                                 np.asarray(target, dtype=float), self.gravity)
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -304,7 +301,8 @@ class Simulator:
 
     @staticmethod
     def _per_body(value, count: int) -> np.ndarray:
-        """A bat's per-step bound, shared or one per body, as (count,) floats."""
+        """A value shared by all bodies or one per body (a duration, a bat's per-step bound)
+        as (count,) contiguous floats, as the kernels take it."""
         return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), (count,)))
 
     def step(self, state: BodyState, bat: BatMotion, rng: np.random.Generator | None = None,

@@ -104,7 +104,7 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         elapsed = np.array([f.time - serve.time for f in frames])
         posterior = np.array([f.belief.shape_probability for f in frames])
         p_true = posterior[:, shape]
-        claim = _first_claim(posterior)
+        claim, claim_right = _first_claim(posterior, shape)
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
         key = (run_seed, index)
@@ -115,7 +115,7 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
                              _first(elapsed, p_true >= IDENTIFIED),
                              elapsed[claim] if claim is not None else math.inf,
-                             claim is not None and int(np.argmax(posterior[claim])) == shape,
+                             bool(claim_right),
                              pose_known, start_known, start_known_claim,
                              _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
                              math.nan, [])
@@ -158,17 +158,18 @@ def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
             np.array([f.time for f in frames])[reach],
             [r for r, w in zip(readings, reach) if w], run.bat_history, rng)
         start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
-        claim = _first_claim(posterior)
-        if claim is not None:
-            start_known_claim = int(np.argmax(posterior[claim])) == shape
+        _, start_known_claim = _first_claim(posterior, shape)
     return (_first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known,
             start_known_claim)
 
 
-def _first_claim(posterior: np.ndarray) -> int | None:
-    """Index of the first row of an (F, S) posterior in which some shape reaches IDENTIFIED."""
+def _first_claim(posterior: np.ndarray, shape: int) -> tuple[int | None, bool | None]:
+    """The first row of an (F, S) posterior in which some shape reaches IDENTIFIED, and whether
+    that shape is ``shape``; ``(None, None)`` when none does."""
     claims = np.flatnonzero(posterior.max(axis=1) >= IDENTIFIED)
-    return int(claims[0]) if len(claims) else None
+    if not len(claims):
+        return None, None
+    return int(claims[0]), int(np.argmax(posterior[claims[0]])) == shape
 
 
 def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
