@@ -67,16 +67,20 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from scipy.special import log_ndtr
 
 from planar_batting_ros.core.config import CameraConfig
+from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
 from planar_batting_ros.core.shapes import ShapeCatalog, support_at
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.errors import PlanarBattingError
 
 NEWTON_ITERATIONS = 3
 DEFAULT_FLOOR = 1e-3
+# Bodies from which the projection runs in parallel (see parallel_rows): it takes about
+# 150 ns a body, and waking the other core's thread costs up to a few hundred microseconds.
+PARALLEL_PROJECTIONS = 8192
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -114,7 +118,7 @@ def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
     started on the circumscribed circle's tangent ``sin(delta) = s r / rho``. The last
     evaluation reads ``u`` off the support point ``x + s (h n(b) - h' d(b))`` itself, which lies
     on the tangent ray up to a second-order error, instead of taking one more step and ``tan``.
-    Compiled (numba), one body at a time.
+    Compiled (numba), one body at a time; on all cores from PARALLEL_PROJECTIONS bodies on.
 
     Parameters
     ----------
@@ -138,41 +142,53 @@ def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
                          np.ascontiguousarray(shape, dtype=np.intp), int(iterations))
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=ROWS_IN_PARALLEL)
 def _project_many(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
                   iterations):
     count = len(angle)
     u_low, u_high = np.empty(count), np.empty(count)
     in_front = np.empty(count, dtype=np.bool_)
-    for i in range(count):
-        rx, ry = position[i, 0] - cx, position[i, 1] - cy
-        k = shape[i]
-        r = radius[k]
-        in_front[i] = rx > r
-        if not in_front[i]:
-            u_low[i] = u_high[i] = np.nan
-            continue
-        rho = math.hypot(rx, ry)
-        ratio = r / rho
-        # Body-frame directions of the tangents' outward normals, less delta: the upper
-        # tangent's (+) and the lower's (-). The two searches are stepped together: they are
-        # independent chains of dependent evaluations, which the processor then overlaps
-        # (a fifth faster than one after the other).
-        bearing = math.atan2(ry, rx) - angle[i]
-        upper, lower = bearing + 0.5 * math.pi, bearing - 0.5 * math.pi
-        start, cos_start = math.asin(ratio), math.sqrt(1.0 - ratio * ratio)
-        du, su, cu = start, ratio, cos_start
-        dl, sl, cl = -start, -ratio, cos_start
-        for _ in range(iterations):
-            du, su, cu = _newton_step(h_flat, dh_flat, step, k, upper, 1.0, rho, du, su, cu,
-                                      0.0, start)
-            dl, sl, cl = _newton_step(h_flat, dh_flat, step, k, lower, -1.0, rho, dl, sl, cl,
-                                      -start, 0.0)
-        u_high[i] = _screen_coordinate(h_flat, dh_flat, step, k, upper, 1.0, rho, rx, ry, du,
-                                       su, cu, focal)
-        u_low[i] = _screen_coordinate(h_flat, dh_flat, step, k, lower, -1.0, rho, rx, ry, dl,
-                                      sl, cl, focal)
+    if count < PARALLEL_PROJECTIONS:
+        for i in range(count):
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                         iterations, i, u_low, u_high, in_front)
+    else:
+        for i in prange(count):
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                         iterations, i, u_low, u_high, in_front)
     return u_low, u_high, in_front
+
+
+@njit(cache=True, inline="always")
+def _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                 iterations, i, u_low, u_high, in_front):
+    rx, ry = position[i, 0] - cx, position[i, 1] - cy
+    k = shape[i]
+    r = radius[k]
+    in_front[i] = rx > r
+    if not in_front[i]:
+        u_low[i] = u_high[i] = np.nan
+        return
+    rho = math.hypot(rx, ry)
+    ratio = r / rho
+    # Body-frame directions of the tangents' outward normals, less delta: the upper
+    # tangent's (+) and the lower's (-). The two searches are stepped together: they are
+    # independent chains of dependent evaluations, which the processor then overlaps
+    # (a fifth faster than one after the other).
+    bearing = math.atan2(ry, rx) - angle[i]
+    upper, lower = bearing + 0.5 * math.pi, bearing - 0.5 * math.pi
+    start, cos_start = math.asin(ratio), math.sqrt(1.0 - ratio * ratio)
+    du, su, cu = start, ratio, cos_start
+    dl, sl, cl = -start, -ratio, cos_start
+    for _ in range(iterations):
+        du, su, cu = _newton_step(h_flat, dh_flat, step, k, upper, 1.0, rho, du, su, cu,
+                                  0.0, start)
+        dl, sl, cl = _newton_step(h_flat, dh_flat, step, k, lower, -1.0, rho, dl, sl, cl,
+                                  -start, 0.0)
+    u_high[i] = _screen_coordinate(h_flat, dh_flat, step, k, upper, 1.0, rho, rx, ry, du,
+                                   su, cu, focal)
+    u_low[i] = _screen_coordinate(h_flat, dh_flat, step, k, lower, -1.0, rho, rx, ry, dl,
+                                  sl, cl, focal)
 
 
 @njit(cache=True, inline="always")

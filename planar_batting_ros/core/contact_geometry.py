@@ -35,9 +35,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from planar_batting_ros.core.flight import ballistic
+from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
 from planar_batting_ros.core.shapes import point_distance_from, support_at
 
 TOUCH_TOLERANCE = 1e-8  # a gap this small counts as touching [m]
@@ -47,6 +48,10 @@ TIME_TOLERANCE = 1e-12  # [s] a bracket this narrow ends the refinement
 # [m] Gap-only evaluations beyond the bat's ends report the face's value, a lower bound, above
 # this; at least physics.JAM_GAP, so the jam test's answer is the exact gap's.
 CLEAR_GAP = 1e-3
+# Pairs from which the narrow phase's loops run in parallel (see parallel_rows). A pair's
+# contact search is tens of gap evaluations, yet the few hundred pairs of 2,000 particles after
+# an impact did not repay waking the other core; the thousands of 20,000 do (a quarter off).
+PARALLEL_PAIRS = 1024
 
 
 @njit(cache=True, inline="always")
@@ -181,7 +186,7 @@ def candidate_pairs(world, position, velocity, shape, drain_height, duration, th
     return body, feature
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=ROWS_IN_PARALLEL)
 def pair_contacts(world, bodies, body, feature, s, full):
     """Gap (P,), normal (P, 2), point (P, 2) and feature velocity (P, 2) of the pairs
     ``(body[p], feature[p])`` at step times ``s[p]``."""
@@ -194,20 +199,55 @@ def pair_contacts(world, bodies, body, feature, s, full):
     # One loop per kind of feature (here and in first_contacts): numba compiles a loop whose
     # body holds both kinds' code several times slower, the walls' too (137 ns a wall gap,
     # against 31 ns in a loop of its own).
-    for r in range(count):
-        if feature[r] < bat_feature:
-            gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], \
-                surface_velocity[r, 0], surface_velocity[r, 1], _ = _wall_pair(
-                    world, bodies, body[r], feature[r], s[r], full, math.nan)
-    for r in range(count):
-        if feature[r] == bat_feature:
-            gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], \
-                surface_velocity[r, 0], surface_velocity[r, 1], _ = _bat_pair(
-                    world, bodies, body[r], feature[r], s[r], full, math.nan)
+    if count < PARALLEL_PAIRS:
+        for r in range(count):
+            if feature[r] < bat_feature:
+                _pair_row(_wall_pair, world, bodies, body, feature, s, full, r, gap, normal,
+                          point, surface_velocity)
+        for r in range(count):
+            if feature[r] == bat_feature:
+                _pair_row(_bat_pair, world, bodies, body, feature, s, full, r, gap, normal,
+                          point, surface_velocity)
+    else:
+        walls, bats = _rows_by_kind(feature, bat_feature)
+        for i in prange(len(walls)):
+            _pair_row(_wall_pair, world, bodies, body, feature, s, full, walls[i], gap,
+                      normal, point, surface_velocity)
+        for i in prange(len(bats)):
+            _pair_row(_bat_pair, world, bodies, body, feature, s, full, bats[i], gap,
+                      normal, point, surface_velocity)
     return gap, normal, point, surface_velocity
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _pair_row(pair, world, bodies, body, feature, s, full, r, gap, normal, point,
+              surface_velocity):
+    gap[r], normal[r, 0], normal[r, 1], point[r, 0], point[r, 1], \
+        surface_velocity[r, 0], surface_velocity[r, 1], _ = pair(
+            world, bodies, body[r], feature[r], s[r], full, math.nan)
+
+
+@njit(cache=True, inline="always")
+def _rows_by_kind(feature, bat_feature):
+    """The rows of the wall pairs and of the bat pairs: a parallel loop over each kind splits
+    it evenly over the threads."""
+    bats = 0
+    for r in range(len(feature)):
+        bats += feature[r] == bat_feature
+    wall_rows = np.empty(len(feature) - bats, dtype=np.intp)
+    bat_rows = np.empty(bats, dtype=np.intp)
+    walls = bats = 0
+    for r in range(len(feature)):
+        if feature[r] == bat_feature:
+            bat_rows[bats] = r
+            bats += 1
+        else:
+            wall_rows[walls] = r
+            walls += 1
+    return wall_rows, bat_rows
+
+
+@njit(cache=True, parallel=ROWS_IN_PARALLEL)
 def first_contacts(world, bodies, body, feature, samples, speed, duration):
     """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), and
     of each body over its pairs.
@@ -223,14 +263,25 @@ def first_contacts(world, bodies, body, feature, samples, speed, duration):
     the tolerance, so the bodies touch without measurable overlap. Each evaluation of a pair's
     tip distance starts from the direction of its previous one.
     """
-    hit = np.full(len(body), np.inf)
+    hit = np.empty(len(body))
     bat_feature = world[6]
-    for r in range(len(body)):
-        if feature[r] < bat_feature:
+    if len(body) < PARALLEL_PAIRS:
+        for r in range(len(body)):
+            if feature[r] < bat_feature:
+                hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
+                                        samples[r], speed[r], duration)
+        for r in range(len(body)):
+            if feature[r] == bat_feature:
+                hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
+                                        samples[r], speed[r], duration)
+    else:
+        walls, bats = _rows_by_kind(feature, bat_feature)
+        for i in prange(len(walls)):
+            r = walls[i]
             hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r], samples[r],
                                     speed[r], duration)
-    for r in range(len(body)):
-        if feature[r] == bat_feature:
+        for i in prange(len(bats)):
+            r = bats[i]
             hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r], samples[r],
                                     speed[r], duration)
     first = np.full(len(bodies[4]), np.inf)

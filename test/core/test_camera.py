@@ -12,6 +12,7 @@ import pytest
 from scipy.special import ndtr
 
 from planar_batting_ros.core.camera import (
+    PARALLEL_PROJECTIONS,
     CameraReading,
     log_likelihood,
     observe,
@@ -66,6 +67,20 @@ def test_projection_is_the_extent_of_the_dense_outline(seed):
                                                           shape[block]))
         np.testing.assert_allclose(u_low[block], u.min(axis=1), rtol=0, atol=1e-6)
         np.testing.assert_allclose(u_high[block], u.max(axis=1), rtol=0, atol=1e-6)
+
+
+def test_a_large_set_projects_bit_for_bit_as_its_parts():
+    """From PARALLEL_PROJECTIONS bodies on the projection runs on all cores
+    (core/parallel_rows.py); each body's image must not depend on that."""
+    rng = np.random.default_rng(3)
+    position, angle, shape = random_poses(rng, PARALLEL_PROJECTIONS + 1000, x=(-9.0, 8.5))
+    whole = project(SHAPES, (position, angle, shape), CAMERA, iterations=1)
+    blocks = np.array_split(np.arange(len(angle)), 20)
+    parts = [project(SHAPES, (position[b], angle[b], shape[b]), CAMERA, iterations=1)
+             for b in blocks]
+    for whole_array, part_arrays in zip(whole, zip(*parts)):
+        np.testing.assert_array_equal(whole_array, np.concatenate(part_arrays))
+    assert not whole[2].all() and whole[2].any()  # bodies behind the camera are in the test
 
 
 def test_projection_close_to_the_camera_follows_the_outline():

@@ -11,9 +11,10 @@ import math
 import numpy as np
 import pytest
 
+from planar_batting_ros.core import contact_geometry, physics
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.contact_geometry import CLEAR_GAP
+from planar_batting_ros.core.contact_geometry import CLEAR_GAP, PARALLEL_PAIRS
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -429,3 +430,42 @@ def test_gaps_never_change_faster_than_the_closing_speed_bound(seed):
     assert clear.sum() > 20000 and (clear & (gaps[1:] < 0.01)).sum() > 100
     assert np.all(rates[clear] <= np.broadcast_to(bound, rates.shape)[clear] * (1 + 1e-9)
                   + 1e-9)
+
+
+def test_a_large_set_steps_bit_for_bit_as_its_parts(monkeypatch):
+    """The narrow phase runs its pairs on all cores from PARALLEL_PAIRS on
+    (core/parallel_rows.py); a body's step must not depend on that, nor on its company."""
+    searched = []
+
+    def first_contacts(world, bodies, body, *rest):
+        searched.append(len(body))
+        return contact_geometry.first_contacts(world, bodies, body, *rest)
+
+    monkeypatch.setattr(physics, "first_contacts", first_contacts)
+    rng = np.random.default_rng(11)
+    sim = simulator()
+    # A crowd falling onto the whole length of the bat, as the filter's set does after a bounce.
+    n = 10000
+    x = rng.uniform(0.5, 7.5, n)
+    state = BodyState.from_arrays(x, x * math.tan(0.35) + rng.uniform(0.6, 1.0, n),
+                                  rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.5, 0.5, n),
+                                  rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
+                                  rng.integers(0, len(SHAPES), n))
+    step, t = 0.02, 0.0
+    while t < 0.9:  # until most of them reach the bat
+        sim.step(state, sinusoid(0.6, step, t), noise_stddev=0.0)
+        t += step
+    for _ in range(5):
+        bat = sinusoid(0.6, step, t)
+        parts = [state.take(rows) for rows in np.array_split(np.arange(n), 40)]
+        searched.clear()
+        sim.step(state, bat, noise_stddev=0.0)
+        assert max(searched) >= PARALLEL_PAIRS  # the whole set's search ran in parallel
+        for part in parts:
+            searched.clear()
+            sim.step(part, bat, noise_stddev=0.0)
+            assert max(searched, default=0) < PARALLEL_PAIRS  # each part's serially
+        for field in ("position", "angle", "velocity", "angular_velocity"):
+            np.testing.assert_array_equal(
+                getattr(state, field), np.concatenate([getattr(p, field) for p in parts]))
+        t += step
