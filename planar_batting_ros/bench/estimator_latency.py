@@ -9,7 +9,8 @@ clock, this process's). The latency of a frame is the arrival of its belief minu
 its segment; frames whose belief never came are counted as missed. A node that keeps up at
 50 Hz has a p95 below the 20 ms between frames and misses none. Frames later than those 20 ms
 are counted, with the longest run of them in a row: isolated slow updates give short runs, a
-stall or a queue long ones.
+stall or a queue long ones. Where the longest run began and its latencies are printed too: a
+queue behind slow updates drains frame by frame, a delay in transport stays flat.
 """
 
 from __future__ import annotations
@@ -90,9 +91,20 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
                         if s in arrivals["belief"]])
     late = latency > FRAME_PERIOD
     # Longest run of consecutive late frames: the run lengths between the on-time ones.
-    runs = np.diff(np.flatnonzero(np.concatenate([[True], ~late, [True]]))) - 1
+    on_time = np.flatnonzero(np.concatenate([[True], ~late, [True]]))
+    runs = np.diff(on_time) - 1
+    longest = int(runs.max()) if len(runs) else 0
+    where = ""
+    if longest:
+        # Where it was and what it looked like: a flat plateau is a delay in transport, a
+        # saw-tooth that drains at the update rate a queue behind slow updates.
+        first = int(on_time[np.argmax(runs)])  # index of its first late frame
+        run = 1e3 * latency[first:first + longest]
+        where = (f"longest late run from {first * FRAME_PERIOD:.2f} s: latency "
+                 f"{run[0]:.0f} ms first, {run.min():.0f}-{run.max():.0f} ms, "
+                 f"{run[-1]:.0f} ms last")
     return {"particles": particles, "frames": len(frames), "late": int(late.sum()),
-            "longest_late_run": int(runs.max()) if len(runs) else 0,
+            "longest_late_run": longest, "longest_late_run_shape": where,
             "missed": len(frames) - len(latency),
             "p50_ms": 1e3 * float(np.median(latency)) if len(latency) else float("nan"),
             "p95_ms": 1e3 * float(np.percentile(latency, 95)) if len(latency) else float("nan"),
@@ -120,6 +132,8 @@ def main(argv=None) -> int:
                   f"{r['longest_late_run']:>9}", flush=True)
             if r["node"]:
                 print(f"           node: {r['node']}")
+            if r["longest_late_run_shape"]:
+                print(f"           {r['longest_late_run_shape']}")
     except launching.LaunchError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

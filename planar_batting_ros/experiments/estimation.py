@@ -32,6 +32,7 @@ import sys
 from dataclasses import dataclass, replace
 
 import numpy as np
+import yaml
 
 from planar_batting_ros.core.config import WorldConfig, load_world_config
 from planar_batting_ros.core.estimator import EstimatorConfig
@@ -279,12 +280,40 @@ def parse_args(argv):
     parser.add_argument("--camera-noise", type=float, default=None,
                         help="override the camera's endpoint noise (world and filter)")
     parser.add_argument("--plots", default=None, help="directory for PNG figures")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="set a filter parameter (config/estimator.yaml lists them), e.g. "
+                             "shape_switch_probability=0.02; repeatable")
     args = parser.parse_args(argv)
+    args.param = _filter_parameters(parser, args.param)
     if args.trials < 1 or args.duration <= 0 or min(args.particles) < 10:
         parser.error("--trials >= 1, --duration > 0 and --particles >= 10 are required")
     if not 0 < args.kidnap < args.duration:
         parser.error("--kidnap must lie inside (0, --duration)")
     return args
+
+
+# Set by the command's own options, not by --param.
+_OWN_OPTIONS = {"particle_count": "--particles"}
+
+
+def _filter_parameters(parser, settings: list[str]) -> dict:
+    """``NAME=VALUE`` strings as EstimatorConfig fields (values read as YAML scalars or lists);
+    their ranges are checked with the rest of the configuration."""
+    names = sorted(set(EstimatorConfig.__dataclass_fields__) - set(_OWN_OPTIONS))
+    values = {}
+    for setting in settings:
+        name, equals, text = setting.partition("=")
+        if name in _OWN_OPTIONS:
+            parser.error(f"--param {name}: use {_OWN_OPTIONS[name]}")
+        if not equals or name not in names:
+            parser.error(f"--param {setting!r}: expected NAME=VALUE with NAME one of "
+                         f"{', '.join(names)}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            parser.error(f"--param {name}: {text!r} is not a number, word or list")
+        values[name] = tuple(value) if isinstance(value, list) else value
+    return values
 
 
 def main(argv=None) -> int:
@@ -296,13 +325,16 @@ def main(argv=None) -> int:
         world.validate()
         observers = {}  # the same world runs for every particle count
         for count in args.particles:
-            estimator = EstimatorConfig(particle_count=count,
-                                        measurement_noise_stddev=world.camera.noise_stddev)
+            estimator = EstimatorConfig(**{
+                "particle_count": count, "measurement_noise_stddev": world.camera.noise_stddev,
+                **args.param}).validate()
             records, runs = evaluate(world, estimator, args.trials, args.duration, args.kidnap,
                                      args.seed, progress=_progress, observers=observers)
             print(format_summary(summary(records),
                                  f"N = {count} particles, {args.trials} trials, camera noise "
-                                 f"{world.camera.noise_stddev:g}"), flush=True)
+                                 f"{world.camera.noise_stddev:g}"
+                                 + "".join(f", {k} {v}" for k, v in args.param.items())),
+                  flush=True)
             if args.plots:
                 from planar_batting_ros.plotting import write_estimation_figures
                 for path in write_estimation_figures(runs[0], world, args.plots,
