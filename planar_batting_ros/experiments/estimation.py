@@ -52,6 +52,9 @@ FOUND = 0.1  # [m] best-particle error that counts as found again
 FLIGHT = 2.0  # [s] of flight after which the position error is measured
 SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
 BOUNCE_WINDOW = 3.0  # [s] after the first impact in which a bounce may tell the shape
+# Lowest posterior of the true shape the log score counts: a shape left without particles
+# would score minus infinity; this caps the penalty of one serve at log2(7e-3) = -7.2 bits.
+SCORE_FLOOR = 1e-3
 
 
 @dataclass
@@ -74,6 +77,12 @@ class ServeRecord:
     # that observer's first claim in the same window: None without one (or without an impact),
     # else whether it named the true shape
     start_known_claim_right: bool | None
+    # log2 of (posterior of the true shape x number of shapes) BOUNCE_WINDOW s after the first
+    # impact (or at the serve's end, if sooner), floored at SCORE_FLOOR [bits]: what the
+    # posterior gained on the uniform prior, negative when it bet on a wrong shape; nan without
+    # an impact. The same for the observer knowing the serve's state.
+    shape_score: float
+    start_known_shape_score: float
     found_time: float  # [s] since the serve until the best particle is within FOUND
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
@@ -112,12 +121,17 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         if key not in observers:
             observers[key] = _observer_times(run, frames, elapsed, shape, first_impact, world,
                                              shapes, np.random.default_rng([run_seed, index]))
-        pose_known, start_known, start_known_claim = observers[key]
+        pose_known, start_known, start_known_claim, start_known_score = observers[key]
+        score = math.nan
+        if math.isfinite(first_impact):
+            score = shape_score(p_true[elapsed <= first_impact + BOUNCE_WINDOW][-1],
+                                posterior.shape[1])
         record = ServeRecord(trial, index, serve.time, shape, first_impact,
                              _first(elapsed, p_true >= IDENTIFIED),
                              elapsed[claim] if claim is not None else math.inf,
                              bool(claim_right),
-                             pose_known, start_known, start_known_claim,
+                             pose_known, start_known, start_known_claim, score,
+                             start_known_score,
                              _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
                              math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
@@ -141,17 +155,18 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
 
 def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
                     first_impact: float, world: WorldConfig, shapes: ShapeCatalog,
-                    rng: np.random.Generator) -> tuple[float, float, bool | None]:
+                    rng: np.random.Generator) -> tuple[float, float, bool | None, float]:
     """When the two observers of :mod:`.information` identify the shape: the one knowing the
     pose within the impact-free flight, the one knowing the serve's state within
-    BOUNCE_WINDOW s of the first impact (nan without an impact); and whether the latter's first
-    claim named the true shape (None without a claim)."""
+    BOUNCE_WINDOW s of the first impact (nan without an impact); whether the latter's first
+    claim named the true shape (None without a claim), and its :func:`shape_score` at the end
+    of that window (nan without an impact)."""
     window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
     truths = np.array([f.truth for f in frames])
     readings = [f.reading for f in frames]
     pose_known = shape_posterior_knowing_the_pose(
         world, shapes, truths[window], [r for r, w in zip(readings, window) if w])
-    start_known, start_known_claim = math.nan, None
+    start_known, start_known_claim, start_known_score = math.nan, None, math.nan
     if math.isfinite(first_impact):
         reach = elapsed <= first_impact + BOUNCE_WINDOW
         posterior = shape_posterior_knowing_the_start(
@@ -160,8 +175,17 @@ def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
             [r for r, w in zip(readings, reach) if w], run.bat_history, rng)
         start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
         _, start_known_claim = _first_claim(posterior, shape)
+        start_known_score = shape_score(posterior[-1, shape], posterior.shape[1])
     return (_first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known,
-            start_known_claim)
+            start_known_claim, start_known_score)
+
+
+def shape_score(p_true: float, shapes: int) -> float:
+    """The log score of a shape posterior against the uniform prior [bits]: log2(p_true *
+    shapes), p_true floored at SCORE_FLOOR. Its mean over serves is a proper score: no
+    posterior earns more on average than the one calibrated on what it was shown, and an
+    overconfident one loses on its wrong bets more than it gains on its right ones."""
+    return math.log2(max(float(p_true), SCORE_FLOOR) * shapes)
 
 
 def _first_claim(posterior: np.ndarray, shape: int) -> tuple[int | None, bool | None]:
@@ -230,6 +254,10 @@ def summary(records: list[ServeRecord]) -> dict:
         "... the observer knowing the serve's state: first claims true": _fraction(
             [r.start_known_claim_right for r in records
              if r.start_known_claim_right is not None]),
+        "mean shape score 3 s after the first impact [bits, 0 = prior]": _mean(
+            [r.shape_score for r in records if math.isfinite(r.first_impact)]),
+        "... of the observer knowing the serve's state": _mean(
+            [r.start_known_shape_score for r in records if math.isfinite(r.first_impact)]),
         "serves with 2 s of flight": len(flights),
         "median best-particle error after 2 s of flight [m]": _median(
             [r.flight_error for r in flights]),
@@ -249,6 +277,10 @@ def summary(records: list[ServeRecord]) -> dict:
 
 def _fraction(flags) -> float:
     return float(np.mean(flags)) if len(flags) else math.nan
+
+
+def _mean(values) -> float:
+    return float(np.mean(values)) if len(values) else math.nan
 
 
 def _median(values) -> float:
