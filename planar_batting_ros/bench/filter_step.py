@@ -6,12 +6,14 @@ The inputs are real: for each particle count a seeded headless run (rig, camera 
 goes for ``--warmup`` sim seconds, so the set is what the filter holds mid-serve; then the next
 update (prediction over one 20 ms frame with the measured bat, likelihood of the frame's
 reading, summaries, resampling when due) is timed ``--repeats`` times from that same state
-(median reported). With the default 3 s that state is just after a bat impact, the expensive
-case; the run's own updates (flight, impacts, the first frames' draws) are reported too, as
-their median, 95th percentile and maximum. The baseline is a straightforward per-particle
-Python loop over the same work on the same particles (the simulator, the projection and the
-likelihood called with one particle at a time), timed on a subset and reported per particle.
-Figures are ratios measured in the same run, since the machine is shared.
+(median reported), back to back and again "paced", each repeat after the idle time the node has
+between two camera frames (the kernels' threads fall asleep then, and their waking costs). With
+the default 3 s that state is just after a bat impact, the expensive case; the run's own
+updates (flight, impacts, the first frames' draws) are reported too, as their median, 95th
+percentile and maximum. The baseline is a straightforward per-particle Python loop over the
+same work on the same particles (the simulator, the projection and the likelihood called with
+one particle at a time), timed on a subset and reported per particle. Figures are ratios
+measured in the same run, since the machine is shared.
 """
 
 from __future__ import annotations
@@ -29,10 +31,15 @@ from planar_batting_ros.core.estimator import EstimatorConfig
 from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.experiments.lockstep import run_lockstep
 
+# [s] idle before each paced repeat: what the node has between two frames at 50 Hz, less the
+# update. The kernels' threads sleep then, and waking them costs (core/parallel_rows.py).
+PACED_IDLE = 0.012
 
-def _median_seconds(function, repeats: int) -> float:
+
+def _median_seconds(function, repeats: int, idle: float = 0.0) -> float:
     times = []
     for _ in range(repeats):
+        time.sleep(idle)
         start = time.perf_counter()
         function()
         times.append(time.perf_counter() - start)
@@ -59,6 +66,7 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
         pf.update(reading, stamp, track)
 
     vector_seconds = _median_seconds(vectorized, repeats)
+    paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE)
 
     motion = track.motion(saved[2], stamp)
     subset = min(loop_subset, count)
@@ -75,7 +83,8 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     restore()
     # Every update of the run: flight, impacts, the first frames' draws, resampling.
     updates = np.array([frame.update_seconds for frame in run.frames])
-    return {"count": count, "vectorized_s": vector_seconds, "loop_s": loop_seconds,
+    return {"count": count, "vectorized_s": vector_seconds, "paced_s": paced_seconds,
+            "loop_s": loop_seconds,
             "rate": count / vector_seconds, "loop_rate": count / loop_seconds,
             "speedup": loop_seconds / vector_seconds, "run_p50_s": float(np.median(updates)),
             "run_p95_s": float(np.percentile(updates, 95)), "run_max_s": float(updates.max())}
@@ -93,18 +102,21 @@ def main(argv=None) -> int:
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     if min(args.counts) < 10 or args.repeats < 1 or args.warmup <= 0:
         parser.error("--counts >= 10, --repeats >= 1 and --warmup > 0 are required")
-    print(f"{'particles':>10} {'step [ms]':>10} {'updates/s':>12} {'loop updates/s':>15} "
+    print(f"{'particles':>10} {'step [ms]':>10} {'paced':>6} {'updates/s':>12} "
+          f"{'loop updates/s':>15} "
           f"{'speed-up':>9} {'run p50 [ms]':>13} {'p50 speed-up':>13} {'run p95':>8} "
           f"{'run max':>8}")
     for count in args.counts:
         r = measure(count, args.warmup, args.repeats, args.loop_subset)
-        print(f"{r['count']:>10} {1e3 * r['vectorized_s']:>10.2f} {r['rate']:>12,.0f} "
+        print(f"{r['count']:>10} {1e3 * r['vectorized_s']:>10.2f} "
+              f"{1e3 * r['paced_s']:>6.2f} {r['rate']:>12,.0f} "
               f"{r['loop_rate']:>15,.0f} {r['speedup']:>8.0f}x {1e3 * r['run_p50_s']:>13.2f} "
               f"{r['loop_s'] / r['run_p50_s']:>12.0f}x {1e3 * r['run_p95_s']:>8.2f} "
               f"{1e3 * r['run_max_s']:>8.2f}", flush=True)
     print(f"(step: median of {args.repeats} repeats of the update after {args.warmup:g} s of "
-          f"filtering, just after a bat impact; run: every update of those {args.warmup:g} s; "
-          f"loop timed on {args.loop_subset} particles)")
+          f"filtering, just after a bat impact, back to back; paced: the same with "
+          f"{1e3 * PACED_IDLE:g} ms idle before each, as between the camera's frames; run: every "
+          f"update of those {args.warmup:g} s; loop timed on {args.loop_subset} particles)")
     return 0
 
 
