@@ -12,7 +12,7 @@ estimator:
     resampling: systematic
     roughening: 0.2
     roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
-    shape_switch_probability: 0.002
+    shape_switch_probability: 0.2
     recovery_slow_rate: 0.01
     recovery_fast_rate: 0.1
     recovery_ratio: 0.5

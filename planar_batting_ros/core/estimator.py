@@ -23,8 +23,13 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
    - *roughening*: Gaussian jitter scaled to the set's spread, ``roughening * spread * N^(-1/6)``
      per coordinate, with a floor per coordinate: flight is deterministic, so without it the set
      collapses onto copies of a few particles and the entropy "converges" for the wrong reason;
-   - *shape switching*: each particle takes a random shape with ``shape_switch_probability``, so
-     the shape posterior never locks on a wrong shape for good;
+   - *shape switching*: each particle takes a random shape with ``shape_switch_probability``,
+     keeping its pose. A shape's share is otherwise the Monte Carlo luck of its own particles'
+     poses (after a bounce, whichever particle flew nearest the truth carries its shape up);
+     a switched copy tries another shape with a pose the readings support, a cheap stand-in
+     for shapes that share their pose hypotheses. The default 0.2 was chosen on the shape
+     posterior's log score (``experiments/estimation.py``, seeds 100-119, N = 2,000): 0.002
+     scored -3.3 bits against the uniform prior, 0.05 +0.09 and 0.2 +0.12;
    - *recovery* (augmented MCL): short- and long-term averages of the mean likelihood,
      ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
      explains the readings: after a drain and re-serve, or a kidnap), a fraction
@@ -107,7 +112,7 @@ class EstimatorConfig:
     roughening: float = 0.2
     # Per-coordinate floors of the roughening jitter: x, y [m], phi [rad], vx, vy [m/s], omega.
     roughening_floor: tuple[float, ...] = (1e-3, 1e-3, 5e-3, 2e-3, 2e-3, 1e-2)
-    shape_switch_probability: float = 0.002
+    shape_switch_probability: float = 0.2  # chosen on the log score: see the docstring
     recovery_slow_rate: float = 0.01  # alpha_slow of augmented MCL, per update
     recovery_fast_rate: float = 0.1  # alpha_fast
     # Inject only once w_fast < recovery_ratio * w_slow: single readings are noisy, and plain
@@ -310,7 +315,7 @@ class ParticleFilter:
         n = len(weights)
         kept = self.particles.take(self._resample(weights, n - injected, self.rng))
         self._roughen(kept)
-        self._switch_shapes(kept)
+        self._switch_shapes(kept, bat_angle)
         if injected:
             fresh = self.draw_from_reading(reading, injected, bat_angle)
             kept = BodyState(*(np.concatenate([getattr(kept, f), getattr(fresh, f)])
@@ -326,10 +331,17 @@ class ParticleFilter:
         roughen(particles, self.config.roughening * n ** (-1.0 / 6.0),
                 np.asarray(self.config.roughening_floor, dtype=float), self.rng)
 
-    def _switch_shapes(self, particles: BodyState) -> None:
-        switch = self.rng.random(len(particles)) < self.config.shape_switch_probability
-        if switch.any():
-            particles.shape[switch] = self.rng.integers(0, len(self.shapes), int(switch.sum()))
+    def _switch_shapes(self, particles: BodyState, bat_angle: float) -> None:
+        switch = np.flatnonzero(self.rng.random(len(particles))
+                                < self.config.shape_switch_probability)
+        if not len(switch):
+            return
+        old = particles.shape[switch]
+        particles.shape[switch] = self.rng.integers(0, len(self.shapes), len(switch))
+        # A shape that does not fit where the old one was (against a wall or the bat) would
+        # start inside it: such a particle keeps its shape.
+        overlap = self.simulator.overlapping(particles.take(switch), bat_angle)
+        particles.shape[switch[overlap]] = old[overlap]
 
     def draw_from_reading(self, reading: CameraReading, count: int, bat_angle: float
                           ) -> BodyState:

@@ -201,8 +201,10 @@ def test_fresh_bearings_are_weighted_by_their_rays_stretch_on_the_table(centre):
 
 
 def test_filter_behaviour_over_serves():
-    """On the rig's serves: entropy falls in flight and rises after impacts (paper, Fig. 4)."""
-    records, _ = evaluate(WORLD, EstimatorConfig(particle_count=300), trials=3, duration=6.0,
+    """On the rig's serves: entropy falls in flight and rises after impacts (paper, Fig. 4).
+    Eight serves with a flight long enough to fit a slope: a fraction of three, as before, hung
+    on one flight (one of three rose slightly once the shapes switched at 0.2)."""
+    records, _ = evaluate(WORLD, EstimatorConfig(particle_count=300), trials=8, duration=6.0,
                           kidnap=3.5, seed=11)
     figures = summary(records)
     assert figures["serves"] >= 5
