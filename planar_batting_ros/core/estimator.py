@@ -29,7 +29,7 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
      a switched copy tries another shape with a pose the readings support, a cheap stand-in
      for shapes that share their pose hypotheses. The default 0.2 was chosen on the shape
      posterior's log score (``experiments/estimation.py``, seeds 100-119, N = 2,000): 0.002
-     scored -3.3 bits against the uniform prior, 0.05 +0.09 and 0.2 +0.12;
+     scored -3.3 bits against the uniform prior, 0.05 +0.09 and 0.2 +0.13;
    - *recovery* (augmented MCL): short- and long-term averages of the mean likelihood,
      ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
      explains the readings: after a drain and re-serve, or a kidnap), a fraction
