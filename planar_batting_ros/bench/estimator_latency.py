@@ -122,6 +122,7 @@ def main(argv=None) -> int:
     if min(args.particles) < 10 or args.seconds <= 0:
         parser.error("--particles >= 10 and --seconds > 0 are required")
     domain = args.domain_id if args.domain_id is not None else launching.session_domain_id()
+    shm_before = launching.shm_files()
     try:
         print(f"{'particles':>10} {'frames':>7} {'missed':>7} {'p50 [ms]':>9} {'p95 [ms]':>9} "
               f"{'max [ms]':>9} {'late':>5} {'in a row':>9}")
@@ -137,6 +138,9 @@ def main(argv=None) -> int:
     except launching.LaunchError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    finally:
+        # Fast DDS leaves its shared-memory files behind; remove the ones these runs made.
+        launching.remove_stale_shm(shm_before)
     return 0
 
 
