@@ -268,3 +268,27 @@ def test_the_filter_step_benchmark_runs_at_tiny_size():
     figures = filter_step.measure(count=20, warmup=0.2, repeats=1, loop_subset=4)
     assert figures["count"] == 20 and figures["rate"] > 0 and figures["loop_rate"] > 0
     assert 0 < figures["run_p50_s"] <= figures["run_p95_s"] <= figures["run_max_s"]
+
+
+def test_a_switched_shape_never_starts_inside_a_wall_or_the_bat():
+    """Shape switching keeps the pose; a shape that would overlap a feature there is not taken."""
+    rng = np.random.default_rng(8)
+    pf = make_filter(shape_switch_probability=1.0)
+    sim = pf.simulator
+    n = 700
+    shape = np.arange(n) % len(SHAPES)
+    # Every shape resting 1 mm above the level bat or 1 mm off the left wall: most others
+    # would not fit there.
+    on_bat = BodyState.from_arrays(rng.uniform(1, 7, n), 2.0, rng.uniform(-np.pi, np.pi, n),
+                                   0.0, 0.0, 0.0, shape)
+    on_bat.position[:, 1] += 1e-3 - sim.gaps(on_bat, 0.0)[:, sim.bat_feature]
+    at_wall = BodyState.from_arrays(2.0, rng.uniform(1, 7, n), rng.uniform(-np.pi, np.pi, n),
+                                    0.0, 0.0, 0.0, shape)
+    at_wall.position[:, 0] -= sim.gaps(at_wall, 0.0)[:, 0] - 1e-3
+    for particles in (on_bat, at_wall):
+        assert not sim.overlapping(particles, 0.0).any()
+        before = particles.shape.copy()
+        pf._switch_shapes(particles, 0.0)
+        assert not sim.overlapping(particles, 0.0).any()
+        changed = particles.shape != before
+        assert 0.3 < changed.mean() < 6 / 7  # switched where they fit, kept where not
