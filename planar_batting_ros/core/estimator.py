@@ -28,8 +28,9 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
      poses (after a bounce, whichever particle flew nearest the truth carries its shape up);
      a switched copy tries another shape with a pose the readings support, a cheap stand-in
      for shapes that share their pose hypotheses. The default 0.2 was chosen on the shape
-     posterior's log score (``experiments/estimation.py``, seeds 100-119, N = 2,000): 0.002
-     scored -3.3 bits against the uniform prior, 0.05 +0.09 and 0.2 +0.13;
+     posterior's log score (``experiments/estimation.py``, seeds 100-119): at N = 2,000 0.002
+     scored -3.3 bits against the uniform prior, 0.05 +0.09, 0.1 +0.29, 0.2 +0.13, 0.5 +0.06;
+     at N = 200 0.1 -0.99, 0.2 -0.33, 0.5 -0.04;
    - *recovery* (augmented MCL): short- and long-term averages of the mean likelihood,
      ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
      explains the readings: after a drain and re-serve, or a kidnap), a fraction
