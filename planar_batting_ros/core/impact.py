@@ -41,9 +41,13 @@ metric of K the two parts are orthogonal, and the kinetic energy changes by
 
 All functions take arrays over N contacts: vectors as ``(N, 2)`` ndarrays, per-contact scalars as
 ``(N,)`` ndarrays or plain scalars, which broadcast. A single contact is passed as N = 1.
+
+The law is compiled (numba), one contact at a time in scalars: an impact resolves a handful of
+contacts, for which some fifty numpy calls cost about 230 us however few the contacts were.
 """
 
 import numpy as np
+from numba import njit
 
 from planar_batting_ros.errors import ConfigError
 
@@ -66,13 +70,8 @@ def local_inverse_mass(offset, mass, inertia):
         ``K = M^-1 = I_2 / m + r_perp r_perp^T / I`` [1/kg]: the change of the point's velocity
         [m/s] per unit impulse [N s] applied there. Symmetric positive definite.
     """
-    r_perp = _perp(np.asarray(offset, dtype=float))
-    count = r_perp.shape[0]
-    mass = np.broadcast_to(np.asarray(mass, dtype=float), (count,))
-    inertia = np.broadcast_to(np.asarray(inertia, dtype=float), (count,))
-    translational = np.eye(2) / mass[:, None, None]
-    rotational = r_perp[:, :, None] * r_perp[:, None, :] / inertia[:, None, None]
-    return translational + rotational
+    offset, mass, inertia = _rows(offset, mass, inertia)
+    return _inverse_mass_matrices(offset, mass, inertia)
 
 
 def impact_impulse(relative_velocity, normal, offset, mass, inertia, restitution,
@@ -105,24 +104,11 @@ def impact_impulse(relative_velocity, normal, offset, mass, inertia, restitution
         Impulse on the object [N s]; the surface receives its negative. Contacts whose bodies
         separate or slide along each other (``n^T V >= 0``) get exactly zero.
     """
-    velocity = np.asarray(relative_velocity, dtype=float)
-    normal = np.asarray(normal, dtype=float)
-    count = velocity.shape[0]
-    e, e_t, mu = (np.broadcast_to(np.asarray(value, dtype=float), (count,))
-                  for value in (restitution, tangential_restitution, friction))
-
-    inverse_mass = local_inverse_mass(offset, mass, inertia)
-    normal_velocity = _dot(normal, velocity)
-    # Separating contacts are zeroed at the end; clamping here keeps their arithmetic harmless.
-    approach_speed = np.maximum(-normal_velocity, 0.0)
-    normal_compliance = _dot(normal, _matvec(inverse_mass, normal))
-    plastic = (approach_speed / normal_compliance)[:, None] * normal
-    sticking = -_matvec(_inverse_2x2(inverse_mass), velocity)
-    tangential_part = sticking - plastic
-
-    k = _tangential_factor(normal, plastic, sticking, e, e_t, mu)
-    impulse = (1.0 + e)[:, None] * plastic + k[:, None] * tangential_part
-    return np.where((normal_velocity < 0.0)[:, None], impulse, 0.0)
+    velocity = np.ascontiguousarray(relative_velocity, dtype=float)
+    normal = np.ascontiguousarray(normal, dtype=float)
+    offset, mass, inertia, e, e_t, mu = _rows(offset, mass, inertia, restitution,
+                                              tangential_restitution, friction)
+    return _impulses(velocity, normal, offset, mass, inertia, e, e_t, mu)
 
 
 def apply_impulse(velocity, angular_velocity, impulse, offset, mass, inertia):
@@ -191,53 +177,80 @@ def impulse_noise(count, stddev, rng):
     return rng.normal(0.0, stddev, size=(count, 2))
 
 
-def _tangential_factor(normal, plastic, sticking, e, e_t, mu):
-    """k of Eq. (5), the weight of ``P_II - P_I`` in Eq. (4); (N,) ndarray."""
-    tangential_part = sticking - plastic
-    candidate = (1.0 + e)[:, None] * plastic + (1.0 + e_t)[:, None] * tangential_part
-    in_cone = _tangential_norm(normal, candidate) <= mu * _dot(normal, candidate)
+def _rows(offset, *per_contact):
+    """The offsets as contiguous (N, 2) floats and each per-contact value as contiguous (N,)
+    floats (a scalar filled in), as the kernels take them. (``np.broadcast_to`` would be
+    simpler, but costs 7 us a call and hands the kernels read-only arrays, a type of its own
+    that numba would compile again.)"""
+    offset = np.ascontiguousarray(offset, dtype=float)
+    count = offset.shape[0]
+    return (offset, *(np.full(count, float(value)) if np.ndim(value) == 0
+                      else np.ascontiguousarray(value, dtype=float) for value in per_contact))
 
+
+@njit(cache=True, inline="always")
+def _inverse_mass(rx, ry, mass, inertia):
+    """Entries (K_xx, K_xy, K_yy) of ``K = I_2 / m + r_perp r_perp^T / I``, r_perp = (-ry, rx)."""
+    return (1.0 / mass + ry * ry / inertia, -ry * rx / inertia, 1.0 / mass + rx * rx / inertia)
+
+
+@njit(cache=True)
+def _inverse_mass_matrices(offset, mass, inertia):
+    matrices = np.empty((len(mass), 2, 2))
+    for i in range(len(mass)):
+        kxx, kxy, kyy = _inverse_mass(offset[i, 0], offset[i, 1], mass[i], inertia[i])
+        matrices[i, 0, 0], matrices[i, 0, 1] = kxx, kxy
+        matrices[i, 1, 0], matrices[i, 1, 1] = kxy, kyy
+    return matrices
+
+
+@njit(cache=True)
+def _impulses(velocity, normal, offset, mass, inertia, e, e_t, mu):
+    impulse = np.zeros((len(mass), 2))
+    for i in range(len(mass)):
+        vx, vy, nx, ny = velocity[i, 0], velocity[i, 1], normal[i, 0], normal[i, 1]
+        normal_velocity = nx * vx + ny * vy
+        if not normal_velocity < 0.0:
+            continue  # separating or sliding along: no impulse
+        kxx, kxy, kyy = _inverse_mass(offset[i, 0], offset[i, 1], mass[i], inertia[i])
+        # (1) P_I, frictionless and plastic: -(n^T V / n^T K n) n.
+        normal_compliance = nx * (kxx * nx + kxy * ny) + ny * (kxy * nx + kyy * ny)
+        size = -normal_velocity / normal_compliance
+        plastic_x, plastic_y = size * nx, size * ny
+        # (2) P_II = -K^-1 V, the sticking impulse (the adjugate over det K = (1/m) (1/m +
+        # |r|^2 / I) > 0).
+        det = kxx * kyy - kxy * kxy
+        sticking_x = -(kyy * vx - kxy * vy) / det
+        sticking_y = -(kxx * vy - kxy * vx) / det
+        tangential_x, tangential_y = sticking_x - plastic_x, sticking_y - plastic_y
+        k = _tangential_factor(nx, ny, plastic_x, plastic_y, sticking_x, sticking_y,
+                               tangential_x, tangential_y, e[i], e_t[i], mu[i])
+        # (4)
+        impulse[i, 0] = (1.0 + e[i]) * plastic_x + k * tangential_x
+        impulse[i, 1] = (1.0 + e[i]) * plastic_y + k * tangential_y
+    return impulse
+
+
+@njit(cache=True, inline="always")
+def _tangential_factor(nx, ny, plastic_x, plastic_y, sticking_x, sticking_y, tangential_x,
+                       tangential_y, e, e_t, mu):
+    """k of Eq. (5), the weight of ``P_II - P_I`` in Eq. (4); ``||P - n n^T P||`` is computed
+    as ``|n x P|`` (n is a unit vector)."""
     stick = 1.0 + e_t
-    numerator = mu * (1.0 + e) * _dot(normal, plastic)
-    denominator = _tangential_norm(normal, sticking) - mu * _dot(normal, tangential_part)
+    # (3) the candidate Pbar, and the corrected cone test.
+    candidate_x = (1.0 + e) * plastic_x + stick * tangential_x
+    candidate_y = (1.0 + e) * plastic_y + stick * tangential_y
+    if abs(nx * candidate_y - ny * candidate_x) <= mu * (nx * candidate_x + ny * candidate_y):
+        return stick
+    numerator = mu * (1.0 + e) * (nx * plastic_x + ny * plastic_y)
+    denominator = (abs(nx * sticking_y - ny * sticking_x)
+                   - mu * (nx * tangential_x + ny * tangential_y))
     # Outside the cone (1 + e_t) * denominator > numerator >= 0, so the denominator is positive
     # there; it reaches zero only for head-on impacts and rounding-level cone misses, where the
-    # candidate is in the cone and k = 1 + e_t is the answer.
-    projected = np.divide(numerator, denominator, out=stick.copy(), where=denominator > 0.0)
-    # The projected k is below 1 + e_t whenever the candidate leaves the cone; the minimum only
-    # absorbs rounding at the cone's surface. Together with the guard this makes the result equal
-    # min(1 + e_t, projected) either way, so a rounding-level disagreement between the cone test
-    # and the projection can never pick a k outside [0, 1 + e_t].
-    return np.where(in_cone, stick, np.minimum(projected, stick))
-
-
-def _perp(vectors):
-    """Vectors rotated by +90 degrees, ``(x, y) -> (-y, x)``; (N, 2) ndarray."""
-    return np.stack((-vectors[:, 1], vectors[:, 0]), axis=-1)
-
-
-def _dot(a, b):
-    """Row-wise dot products of two (N, 2) ndarrays; (N,) ndarray."""
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
-
-
-def _tangential_norm(normal, vectors):
-    """``||P - n n^T P||`` for unit n, computed as ``|n x P|``; (N,) ndarray."""
-    return np.abs(normal[:, 0] * vectors[:, 1] - normal[:, 1] * vectors[:, 0])
-
-
-def _matvec(matrices, vectors):
-    """Row-wise products of (N, 2, 2) matrices and (N, 2) vectors; (N, 2) ndarray."""
-    return np.einsum("nij,nj->ni", matrices, vectors)
-
-
-def _inverse_2x2(matrices):
-    """Inverses of (N, 2, 2) matrices by the adjugate formula; (N, 2, 2) ndarray.
-
-    For the local inverse mass matrix ``det K = (1/m) (1/m + |r|^2 / I) > 0``, so no guard is
-    needed.
-    """
-    a, b = matrices[:, 0, 0], matrices[:, 0, 1]
-    c, d = matrices[:, 1, 0], matrices[:, 1, 1]
-    adjugate = np.stack((np.stack((d, -b), axis=-1), np.stack((-c, a), axis=-1)), axis=-2)
-    return adjugate / (a * d - b * c)[:, None, None]
+    # candidate is in the cone and k = 1 + e_t is the answer. The projected k is below 1 + e_t
+    # whenever the candidate leaves the cone; the minimum only absorbs rounding at the cone's
+    # surface, so a rounding-level disagreement between the cone test and the projection can
+    # never pick a k outside [0, 1 + e_t].
+    if not denominator > 0.0:
+        return stick
+    return min(numerator / denominator, stick)
