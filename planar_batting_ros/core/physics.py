@@ -324,7 +324,7 @@ class Simulator:
         body, feature = self._candidates(state, bat)
         # Bodies that cannot touch anything fly the whole step at once; the event search runs
         # on a compact copy of the others, so its cost scales with the contacts, not with N.
-        involved, body = np.unique(body, return_inverse=True)
+        involved, body = _compact(body, len(state))
         closest = None
         if target is not None:
             closest = self.closest_approach(state.position, state.velocity, np.full(len(state), T),
@@ -384,7 +384,7 @@ class Simulator:
                                      events[hitting] > PLASTIC_AFTER)
             # The bound holds for the whole step from each body's state at its start; the
             # bodies the impacts changed need it again from their new state.
-            changed = np.flatnonzero(np.isin(body, hitting))
+            changed = np.flatnonzero(_among(body, hitting, n))
             speed[changed] = self._closing_speed(state, body[changed], feature[changed], bat)
             searching[winner[resolved["settled"]]] = False
             searching[resolved["jammed"]] = False
@@ -457,7 +457,7 @@ class Simulator:
         hitting = np.zeros(len(state), dtype=bool)
         hitting[body[winner]] = True
         others = np.flatnonzero(hitting[body])
-        others = others[~np.isin(others, winner)]
+        others = others[~_among(others, winner, len(body))]
         if not len(others):
             return np.zeros(0, np.intp), np.zeros(0, np.intp)
         gap = self._contact(state, t_now, body[others], feature[others], t_now[body[others]],
@@ -520,12 +520,12 @@ class Simulator:
             if not len(over):
                 break
             # The next pass only needs the pairs of the bodies this one moves.
-            again = np.isin(body, body[over])
+            again = _among(body, body[over], len(state))
             deepest = max(deepest, float(-contact.gap[over].min()))
             # A second contact that merely touches joins the deepest one: projecting out of one
             # alone would push the body into the other, and the passes would alternate.
             near = np.flatnonzero(contact.gap < PROJECT_TOUCH)
-            near = near[np.isin(body[near], body[over])]
+            near = near[again[near]]
             order = near[np.lexsort((contact.gap[near], body[near]))]  # deepest first per body
             first_row = np.unique(body[order], return_index=True)[1]
             next_row = np.minimum(first_row + 1, len(order) - 1)
@@ -571,6 +571,22 @@ class Simulator:
         state.position[index] += d
         moved = [_Contact(c.gap, c.normal, c.point + d, c.surface_velocity) for c in (c1, c2)]
         self._apply_two_contacts(state, index, *moved)
+
+
+def _among(index, members, size: int) -> np.ndarray:
+    """Which of ``index`` (ints in [0, size)) are among ``members``, by a table: np.isin
+    sorts both, which cost 0.1 ms a call on the contact search's few thousand pairs."""
+    table = np.zeros(size, dtype=bool)
+    table[members] = True
+    return table[index]
+
+
+def _compact(index, size: int):
+    """``np.unique(index, return_inverse=True)`` for ints in [0, size), by a table: the
+    distinct values, sorted, and each entry's position among them."""
+    present = np.zeros(size, dtype=bool)
+    present[index] = True
+    return np.flatnonzero(present), (np.cumsum(present) - 1)[index]
 
 
 def _take(contact: _Contact, rows) -> _Contact:
