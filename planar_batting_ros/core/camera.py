@@ -142,6 +142,30 @@ def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
                          np.ascontiguousarray(shape, dtype=np.intp), int(iterations))
 
 
+def newton_iterations(shapes: ShapeCatalog, camera: CameraConfig, box, tolerance: float) -> int:
+    """The fewest Newton steps of :func:`project` (at most NEWTON_ITERATIONS) whose images are
+    within ``tolerance`` [screen units] of the converged ones for every shape of the catalog,
+    anywhere in ``box`` (x_low, x_high, y_low, y_high [m]).
+
+    Measured on a grid of poses over the box (12 x 12 positions, 16 angles, every shape),
+    against half the tolerance, since a pose between the grid's may be a little worse. With the
+    world's camera, no step at all (the readout on the circumscribed circle's tangent) is
+    within 1.5e-3 anywhere on the table and 1.5e-4 for 99 % of poses, one step within 5e-7.
+    """
+    x_lo, x_hi, y_lo, y_hi = box
+    x, y, angle, shape = np.meshgrid(np.linspace(x_lo, x_hi, 12), np.linspace(y_lo, y_hi, 12),
+                                     np.linspace(-math.pi, math.pi, 16, endpoint=False),
+                                     np.arange(len(shapes)), indexing="ij")
+    poses = (np.column_stack([x.ravel(), y.ravel()]), angle.ravel(), shape.ravel())
+    converged = project(shapes, poses, camera)[:2]
+    for iterations in range(NEWTON_ITERATIONS):
+        images = project(shapes, poses, camera, iterations)[:2]
+        errors = [np.abs(image - exact) for image, exact in zip(images, converged)]
+        if max(np.nanmax(error, initial=0.0) for error in errors) <= 0.5 * tolerance:
+            return iterations
+    return NEWTON_ITERATIONS
+
+
 @njit(cache=True, parallel=ROWS_IN_PARALLEL)
 def _project_many(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
                   iterations):

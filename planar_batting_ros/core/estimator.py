@@ -66,7 +66,12 @@ from planar_batting_ros.core.roughening import roughen
 from planar_batting_ros.core.sampling import draw_clear, sample_free_space
 from planar_batting_ros.core.state import BodyState
 
-PROJECTION_ITERATIONS = 1
+# Largest error of the particles' images the likelihood accepts, per unit of endpoint noise.
+# A bias d on both endpoints costs the true hypothesis d^2 / sigma^2 nats a frame on average,
+# 4e-4 at this tolerance (where the error is largest, nearest the camera), and the bias is
+# smooth in the pose, so it shifts neighbouring hypotheses alike. Each Newton step of the
+# projection it saves is about 0.7 ms an update at N = 20,000.
+IMAGE_TOLERANCE = 0.02
 # Rounds of re-drawing a fresh particle's bearing and range until it is on the table; a
 # reading whose rays barely cross the table leaves the rest to draw_clear's rejection.
 ON_TABLE_ROUNDS = 20
@@ -189,6 +194,9 @@ class ParticleFilter:
         self.shapes = simulator.shapes
         self.rng = rng
         self.camera = _camera_with_noise(world, config.measurement_noise_stddev)
+        self.projection_iterations = camera_model.newton_iterations(
+            self.shapes, self.camera, world.table_box(),
+            IMAGE_TOLERANCE * config.measurement_noise_stddev)
         self._resample = SCHEMES[config.resampling]
         self.particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
@@ -269,10 +277,8 @@ class ParticleFilter:
         return bool(np.isfinite(a) and np.isfinite(b) and -w <= a <= b <= w)
 
     def _log_likelihood(self, reading: CameraReading) -> np.ndarray:
-        # One Newton step from the circumscribed tangent leaves an error below 1e-6 screen
-        # units (measured), against endpoint noise of 0.1; each further step costs ~15 %.
         u_low, u_high, in_front = camera_model.project(self.shapes, self.particles, self.camera,
-                                                       iterations=PROJECTION_ITERATIONS)
+                                                       iterations=self.projection_iterations)
         return camera_model.log_likelihood(reading, u_low, u_high, in_front, self.camera,
                                            self.config.likelihood_floor)
 

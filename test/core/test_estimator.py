@@ -71,7 +71,8 @@ def test_summaries_of_one_update():
     # Recompute the posterior weights the long way: predict a copy, weigh it.
     moved = before.copy()
     Simulator(WORLD, SHAPES).step(moved, track.motion(0.02, 0.04), None, noise_stddev=0.0)
-    u_low, u_high, in_front = camera_model.project(SHAPES, moved, pf.camera)
+    u_low, u_high, in_front = camera_model.project(SHAPES, moved, pf.camera,
+                                                   iterations=pf.projection_iterations)
     log_w = prior + camera_model.log_likelihood(reading_of(FLYING), u_low, u_high, in_front,
                                                 pf.camera, pf.config.likelihood_floor)
     w = np.exp(log_w - log_w.max())
@@ -240,15 +241,18 @@ def test_bat_motion_between_stamps_comes_from_the_joint_track():
     assert not track.add(1.0, math.nan, 0.0)
 
 
-def test_the_filters_projection_is_exact_to_well_below_the_noise():
-    from planar_batting_ros.core.estimator import PROJECTION_ITERATIONS
-    pf = make_filter()
+@pytest.mark.parametrize("noise, steps", [(0.1, 0), (0.01, 1), (1e-6, 2)])
+def test_the_filter_projects_as_exactly_as_its_noise_needs(noise, steps):
+    """The likelihood's images are within IMAGE_TOLERANCE of the noise anywhere on the table,
+    with no more Newton steps than that takes (each costs ~0.7 ms an update at N = 20,000)."""
+    from planar_batting_ros.core.estimator import IMAGE_TOLERANCE
+    pf = make_filter(measurement_noise_stddev=noise, particle_count=20_000)
+    assert pf.projection_iterations == steps
     pf.initialize(0.0, 0.0)  # uniform over the table: every distance and shape
-    fast = camera_model.project(SHAPES, pf.particles, WORLD.camera,
-                                iterations=PROJECTION_ITERATIONS)
+    fast = camera_model.project(SHAPES, pf.particles, WORLD.camera, iterations=steps)
     exact = camera_model.project(SHAPES, pf.particles, WORLD.camera, iterations=10)
     for a, b in zip(fast[:2], exact[:2]):
-        assert np.nanmax(np.abs(a - b)) < 1e-3 * WORLD.camera.noise_stddev
+        assert np.nanmax(np.abs(a - b)) < IMAGE_TOLERANCE * noise
 
 
 def test_a_reading_impossible_for_every_particle_is_rejected_without_a_floor():
