@@ -42,16 +42,17 @@ class BodyState:
 
     def take(self, index) -> BodyState:
         """A new state of the bodies ``index`` (an index array or boolean mask)."""
-        return BodyState(self.position[index], self.angle[index], self.velocity[index],
-                         self.angular_velocity[index], self.shape[index])
+        index = _rows(index)
+        return BodyState(*(np.take(array, index, axis=0) for array in self._arrays()))
 
     def put(self, index, other: BodyState) -> None:
         """Overwrite the bodies ``index`` with ``other``'s, in place."""
-        self.position[index] = other.position
-        self.angle[index] = other.angle
-        self.velocity[index] = other.velocity
-        self.angular_velocity[index] = other.angular_velocity
-        self.shape[index] = other.shape
+        index = _rows(index)
+        for array, values in zip(self._arrays(), other._arrays()):
+            _put_rows(array, index, values)
+
+    def _arrays(self):
+        return self.position, self.angle, self.velocity, self.angular_velocity, self.shape
 
     def as_matrix(self) -> np.ndarray:
         """(N, 7) rows (x, y, phi, vx, vy, omega, shape) in the paper's order."""
@@ -62,3 +63,21 @@ class BodyState:
     def from_matrix(cls, rows: np.ndarray) -> BodyState:
         rows = np.atleast_2d(rows)
         return cls.from_arrays(*rows.T[:6], rows[:, 6].round().astype(np.intp))
+
+
+# Rows of the (N, 2) arrays are gathered with np.take and scattered through a complex view (one
+# element a row): numpy's fancy indexing of 2-D arrays took 6-16 times as long on this machine,
+# 0.45 ms to gather 20,000 positions, which a resampling and the contact search do every frame.
+
+def _rows(index) -> np.ndarray:
+    index = np.asarray(index)
+    return np.flatnonzero(index) if index.dtype == bool else index
+
+
+def _put_rows(array: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    if array.ndim == 2 and array.shape[1] == 2 and array.dtype == np.float64 and (
+            array.flags.c_contiguous):
+        array.view(np.complex128)[:, 0][index] = np.ascontiguousarray(
+            values, dtype=np.float64).view(np.complex128)[:, 0]
+    else:
+        array[index] = values
