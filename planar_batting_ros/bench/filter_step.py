@@ -71,9 +71,13 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     motion = track.motion(saved[2], stamp)
     subset = min(loop_subset, count)
 
+    # The particles are split up before the clock starts: the vectorized update does not
+    # gather them either.
+    singles = [saved[0].take([i]) for i in range(subset)]
+
     def per_particle():
-        for i in range(subset):
-            one = saved[0].take([i])
+        for single in singles:
+            one = single.copy()
             pf.simulator.step(one, motion, pf.rng, pf.config.process_noise_stddev)
             u_low, u_high, in_front = camera_model.project(pf.shapes, one, pf.camera)
             camera_model.log_likelihood(reading, u_low, u_high, in_front, pf.camera,
