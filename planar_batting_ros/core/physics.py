@@ -302,8 +302,12 @@ class Simulator:
     @staticmethod
     def _per_body(value, count: int) -> np.ndarray:
         """A value shared by all bodies or one per body (a duration, a bat's per-step bound)
-        as (count,) contiguous floats, as the kernels take it."""
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), (count,)))
+        as (count,) contiguous, writable floats, as the kernels take it (a read-only array,
+        which broadcasting one value to one body gives, is a numba type of its own)."""
+        value = np.asarray(value, dtype=float)
+        if value.ndim == 0:
+            return np.full(count, float(value))
+        return np.array(np.broadcast_to(value, (count,)))
 
     def step(self, state: BodyState, bat: BatMotion, rng: np.random.Generator | None = None,
              noise_stddev: float | None = None, target=None) -> StepResult:
