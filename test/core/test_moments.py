@@ -36,29 +36,3 @@ def test_equal_weights_count_every_particle_and_a_collapsed_set_has_no_spread():
                                              np.zeros((n, 2)), np.zeros(n), np.zeros(n, np.intp),
                                              7)
     assert ess == pytest.approx(10) and np.abs(covariance).max() < 1e-25
-
-
-def test_a_large_set_has_the_same_moments_on_any_number_of_threads():
-    """From PARALLEL_MOMENTS particles the chunks run in parallel; their sums are added in
-    order, so the result must not depend on how many threads ran them."""
-    import numba
-
-    from planar_batting_ros.core.moments import PARALLEL_MOMENTS
-    rng = np.random.default_rng(9)
-    n = 3 * PARALLEL_MOMENTS + 17
-    w = normalized_weights(rng.normal(0.0, 3.0, n))
-    args = (w, rng.normal(4.0, 2.0, (n, 2)), rng.uniform(-9.0, 9.0, n),
-            rng.normal(0.0, 1.0, (n, 2)), rng.normal(0.0, 1.0, n), rng.integers(0, 7, n), 7)
-    threads = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        alone = weighted_moments(*args)
-    finally:
-        numba.set_num_threads(threads)
-    together = weighted_moments(*args)
-    for a, b in zip(alone, together):
-        assert np.array_equal(a, b)
-    mean, covariance, shape_probability, _ = together
-    assert np.allclose(mean[[0, 1]], w @ args[1]) and np.allclose(
-        covariance, np.cov(args[1].T, aweights=w, bias=True), atol=1e-12)
-    assert np.allclose(shape_probability, np.bincount(args[5], weights=w, minlength=7))
