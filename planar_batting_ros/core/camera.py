@@ -47,7 +47,9 @@ clipped one) summed over both assignments of the noisy endpoints to the sorted p
 
 and "not visible" has the probability ``Phi((-w - u_low)/sigma) Phi((-w - u_high)/sigma) +
 Phi((u_low - w)/sigma) Phi((u_high - w)/sigma)`` for a body in front, and 1 for a body that is not.
-Everything is computed in log space (``scipy.special.log_ndtr``, ``numpy.logaddexp``).
+Everything is computed in log space (``scipy.special.log_ndtr``, ``numpy.logaddexp``), but the
+common reading, both endpoints on the screen, with a floor: its mixture is exact in linear space
+too, and cheaper (:func:`_log_on_screen`).
 
 An outlier model keeps every weight finite: the reported likelihood is
 
@@ -306,19 +308,19 @@ def log_likelihood(reading: CameraReading, u_low, u_high, in_front, camera: Came
     interior endpoints, log masses for clipped endpoints and for "not visible"; never NaN, and
     ``>= log(floor q)`` when ``floor > 0``.
     """
-    if not camera.noise_stddev > 0:
-        raise PlanarBattingError("the camera likelihood needs camera.noise_stddev > 0")
-    if not 0.0 <= floor < 1.0:
-        raise PlanarBattingError(f"floor must be in [0, 1), got {floor!r}")
+    _check_likelihood(camera, floor)
     in_front = np.asarray(in_front, dtype=bool)
-    lo = np.where(in_front, u_low, 0.0)
-    hi = np.where(in_front, u_high, 0.0)
     visible = bool(np.asarray(reading.visible))
     a, b = float(reading.u_min), float(reading.u_max)
     w = camera.screen_half_width
-    if visible and -w < a and b < w and floor > 0.0:
-        return _log_interior_mixture(a, b, lo, hi, in_front, camera.noise_stddev, floor,
-                                     outlier_log_density(True, a, b, camera))
+    if _on_screen(reading, camera) and floor > 0.0:
+        return _log_on_screen_many(np.ascontiguousarray(u_low, dtype=float),
+                                   np.ascontiguousarray(u_high, dtype=float),
+                                   np.ascontiguousarray(in_front), a, b,
+                                   float(camera.noise_stddev), float(floor),
+                                   math.exp(outlier_log_density(True, a, b, camera)))
+    lo = np.where(in_front, u_low, 0.0)
+    hi = np.where(in_front, u_high, 0.0)
     if visible:
         direct = _log_endpoint(a, lo, camera) + _log_endpoint(b, hi, camera)
         if -w < a and b < w:
@@ -340,18 +342,86 @@ def log_likelihood(reading: CameraReading, u_low, u_high, in_front, camera: Came
     return np.logaddexp(math.log1p(-floor) + log_p, math.log(floor) + log_q)
 
 
-def _log_interior_mixture(a, b, lo, hi, in_front, sigma, floor, log_q):
-    """:func:`log_likelihood` of a reading with both endpoints on the screen, with a floor.
+def image_log_likelihood(shapes: ShapeCatalog, bodies, camera: CameraConfig,
+                         reading: CameraReading, floor: float = DEFAULT_FLOOR,
+                         iterations: int = NEWTON_ITERATIONS) -> np.ndarray:
+    """``log_likelihood(reading, *project(shapes, bodies, camera, iterations), camera, floor)``.
 
-    The same mixture computed in linear space, ``log((1 - floor) p + floor q)`` with ``p =
-    g(a; lo) g(b; hi) (1 + exp(-(hi - lo)(b - a) / sigma^2))`` (the crossed assignment's
-    density relative to the direct one's, exactly): two exponentials and one logarithm a
-    hypothesis instead of logaddexp's passes, half the time at N = 20,000. Exact in floating
-    point: ``p`` is at most ``1 / (2 pi sigma^2)``, far from overflow for any allowed sigma, and
-    where it underflows, ``floor q`` exceeds it by hundreds of orders of magnitude.
+    For the common reading, both endpoints on the screen with a floor, in one compiled pass
+    that weighs each body as soon as it is imaged (on all cores from PARALLEL_PROJECTIONS
+    bodies, as the projection): the images are never stored, and the likelihood's numpy
+    passes (0.7 ms at N = 20,000) run on both cores with the projection's threads awake.
     """
-    z_low, z_high = (a - lo) / sigma, (b - hi) / sigma
-    p = np.exp(-0.5 * (z_low * z_low + z_high * z_high)) * (
-        1.0 + np.exp(-(hi - lo) * (b - a) / sigma ** 2))
-    p = np.where(in_front, p, 0.0)
-    return np.log((1.0 - floor) / (2.0 * math.pi * sigma ** 2) * p + floor * math.exp(log_q))
+    _check_likelihood(camera, floor)
+    if not _on_screen(reading, camera) or floor == 0.0:
+        return log_likelihood(reading, *project(shapes, bodies, camera, iterations), camera,
+                              floor)
+    position, angle, shape = _pose_arrays(bodies)
+    a, b = float(reading.u_min), float(reading.u_max)
+    return _weigh_images(*shapes.tables, shapes.radius, float(camera.center[0]),
+                         float(camera.center[1]), float(camera.focal_length),
+                         np.ascontiguousarray(position, dtype=float),
+                         np.ascontiguousarray(angle, dtype=float),
+                         np.ascontiguousarray(shape, dtype=np.intp), int(iterations), a, b,
+                         float(camera.noise_stddev), float(floor),
+                         math.exp(outlier_log_density(True, a, b, camera)))
+
+
+def _check_likelihood(camera: CameraConfig, floor: float) -> None:
+    if not camera.noise_stddev > 0:
+        raise PlanarBattingError("the camera likelihood needs camera.noise_stddev > 0")
+    if not 0.0 <= floor < 1.0:
+        raise PlanarBattingError(f"floor must be in [0, 1), got {floor!r}")
+
+
+def _on_screen(reading: CameraReading, camera: CameraConfig) -> bool:
+    """Visible, with both endpoints strictly inside the screen (neither clipped)."""
+    w = camera.screen_half_width
+    return bool(np.asarray(reading.visible)) and -w < float(reading.u_min) and (
+        float(reading.u_max) < w)
+
+
+@njit(cache=True, parallel=ROWS_IN_PARALLEL)
+def _weigh_images(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                  iterations, a, b, sigma, floor, q):
+    count = len(angle)
+    u_low, u_high = np.empty(count), np.empty(count)
+    in_front = np.empty(count, dtype=np.bool_)
+    log_l = np.empty(count)
+    if count < PARALLEL_PROJECTIONS:
+        for i in range(count):
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                         iterations, i, u_low, u_high, in_front)
+            log_l[i] = _log_on_screen(u_low[i], u_high[i], in_front[i], a, b, sigma, floor, q)
+    else:
+        for i in prange(count):
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
+                         iterations, i, u_low, u_high, in_front)
+            log_l[i] = _log_on_screen(u_low[i], u_high[i], in_front[i], a, b, sigma, floor, q)
+    return log_l
+
+
+@njit(cache=True)
+def _log_on_screen_many(u_low, u_high, in_front, a, b, sigma, floor, q):
+    log_l = np.empty(len(u_low))
+    for i in range(len(u_low)):
+        log_l[i] = _log_on_screen(u_low[i], u_high[i], in_front[i], a, b, sigma, floor, q)
+    return log_l
+
+
+@njit(cache=True, inline="always")
+def _log_on_screen(lo, hi, in_front, a, b, sigma, floor, q):
+    """log((1 - floor) p + floor q) of a reading (a, b) with both endpoints on the screen.
+
+    In linear space: ``p = g(a; lo) g(b; hi) (1 + exp(-(hi - lo)(b - a) / sigma^2))`` (the
+    crossed assignment's density relative to the direct one's, exactly), two exponentials
+    and one logarithm a hypothesis. Exact in floating point: ``p`` is at most ``1 / (2 pi
+    sigma^2)``, far from overflow for any allowed sigma, and where it underflows, ``floor q``
+    exceeds it by hundreds of orders of magnitude.
+    """
+    p = 0.0
+    if in_front:
+        z_low, z_high = (a - lo) / sigma, (b - hi) / sigma
+        p = math.exp(-0.5 * (z_low * z_low + z_high * z_high)) * (
+            1.0 + math.exp(-(hi - lo) * (b - a) / (sigma * sigma)))
+    return math.log((1.0 - floor) / (2.0 * math.pi * sigma * sigma) * p + floor * q)

@@ -277,10 +277,9 @@ class ParticleFilter:
         return bool(np.isfinite(a) and np.isfinite(b) and -w <= a <= b <= w)
 
     def _log_likelihood(self, reading: CameraReading) -> np.ndarray:
-        u_low, u_high, in_front = camera_model.project(self.shapes, self.particles, self.camera,
-                                                       iterations=self.projection_iterations)
-        return camera_model.log_likelihood(reading, u_low, u_high, in_front, self.camera,
-                                           self.config.likelihood_floor)
+        return camera_model.image_log_likelihood(self.shapes, self.particles, self.camera,
+                                                 reading, self.config.likelihood_floor,
+                                                 self.projection_iterations)
 
     # -- summaries --------------------------------------------------------------------------
 

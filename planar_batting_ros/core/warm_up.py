@@ -48,6 +48,10 @@ def compile_kernels() -> None:
     shapes.support(state.shape, state.angle, order=2)
     shapes.point_distance(state.position + 1.0, state.position, state.angle, state.shape)
     camera.project(shapes, state, config.camera)
+    on_screen = camera.CameraReading(True, -0.1, 0.1)
+    camera.image_log_likelihood(shapes, state, config.camera, on_screen, camera.DEFAULT_FLOOR, 0)
+    camera.log_likelihood(on_screen, *camera.project(shapes, state, config.camera),
+                          config.camera)
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))
     roughen(state.copy(), 0.1, np.zeros(6), np.random.default_rng(0))

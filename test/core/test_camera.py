@@ -14,6 +14,7 @@ from scipy.special import ndtr
 from planar_batting_ros.core.camera import (
     PARALLEL_PROJECTIONS,
     CameraReading,
+    image_log_likelihood,
     log_likelihood,
     observe,
     outlier_log_density,
@@ -321,3 +322,22 @@ def test_likelihood_rejects_a_noiseless_camera_and_a_bad_floor():
         log_likelihood(*args, CameraConfig(noise_stddev=0.0))
     with pytest.raises(PlanarBattingError):
         log_likelihood(*args, CAMERA, floor=1.0)
+
+
+@pytest.mark.parametrize("count", [500, PARALLEL_PROJECTIONS + 500])
+def test_weighing_bodies_as_they_are_imaged_is_weighing_their_images(count):
+    """The one-pass likelihood of the filter (serial, and in parallel for a large set) is the
+    likelihood of the projected images, for every kind of reading and with or without a floor;
+    bodies off the table's side of the camera included."""
+    rng = np.random.default_rng(21)
+    bodies = random_poses(rng, count, x=(-10.0, 8.5))
+    readings = [reading(-0.3, 0.2), reading(0.1, 0.1), reading(-W, 0.5), reading(0.1, W),
+                reading(-W, W), INVISIBLE]
+    for floor in (1e-3, 0.2, 0.0):
+        for r in readings:
+            for iterations in (0, 3):
+                images = project(SHAPES, bodies, CAMERA, iterations)
+                expected = log_likelihood(r, *images, CAMERA, floor)
+                got = image_log_likelihood(SHAPES, bodies, CAMERA, r, floor, iterations)
+                assert np.allclose(got, expected, rtol=1e-12, atol=1e-12)
+                assert np.array_equal(np.isfinite(got), np.isfinite(expected))
