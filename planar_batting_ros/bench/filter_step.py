@@ -36,10 +36,14 @@ from planar_batting_ros.experiments.lockstep import run_lockstep
 PACED_IDLE = 0.012
 
 
-def _median_seconds(function, repeats: int, idle: float = 0.0) -> float:
+def _median_seconds(function, repeats: int, idle: float = 0.0, setup=None) -> float:
+    """Median time of ``function()`` over ``repeats`` calls, each after ``idle`` seconds of
+    sleep and ``setup()``, which are not timed."""
     times = []
     for _ in range(repeats):
         time.sleep(idle)
+        if setup is not None:
+            setup()
         start = time.perf_counter()
         function()
         times.append(time.perf_counter() - start)
@@ -62,28 +66,32 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
         pf._recovery = dataclasses.replace(saved[3])
 
     def vectorized():
-        restore()
         pf.update(reading, stamp, track)
 
-    vector_seconds = _median_seconds(vectorized, repeats)
-    paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE)
+    vector_seconds = _median_seconds(vectorized, repeats, setup=restore)
+    paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE, restore)
 
     motion = track.motion(saved[2], stamp)
     subset = min(loop_subset, count)
 
-    # The particles are split up before the clock starts: the vectorized update does not
-    # gather them either.
+    # The particles are split up, and each repeat's copies made, before the clock starts: the
+    # vectorized update does not gather them either, and its own restore is not timed.
     singles = [saved[0].take([i]) for i in range(subset)]
+    copies = []
+
+    def fresh_copies():
+        copies[:] = [single.copy() for single in singles]
 
     def per_particle():
-        for single in singles:
-            one = single.copy()
+        for one in copies:
             pf.simulator.step(one, motion, pf.rng, pf.config.process_noise_stddev)
-            u_low, u_high, in_front = camera_model.project(pf.shapes, one, pf.camera)
+            u_low, u_high, in_front = camera_model.project(pf.shapes, one, pf.camera,
+                                                           pf.projection_iterations)
             camera_model.log_likelihood(reading, u_low, u_high, in_front, pf.camera,
                                         pf.config.likelihood_floor)
 
-    loop_seconds = _median_seconds(per_particle, max(1, repeats // 5)) / subset * count
+    loop_seconds = _median_seconds(per_particle, max(1, repeats // 5),
+                                   setup=fresh_copies) / subset * count
     restore()
     # Every update of the run: flight, impacts, the first frames' draws, resampling.
     updates = np.array([frame.update_seconds for frame in run.frames])
