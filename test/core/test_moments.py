@@ -36,3 +36,25 @@ def test_equal_weights_count_every_particle_and_a_collapsed_set_has_no_spread():
                                              np.zeros((n, 2)), np.zeros(n), np.zeros(n, np.intp),
                                              7)
     assert ess == pytest.approx(10) and np.abs(covariance).max() < 1e-25
+
+
+def test_the_moments_sine_and_cosine_are_libms_to_an_ulp_or_two():
+    """The circular mean's compiled sine and cosine against numpy's, on angles a run reaches
+    (unwrapped by flight: spins up to 50 rad/s for 200 s) and on the quadrants' edges."""
+    from numba import njit
+
+    from planar_batting_ros.core.moments import _sin_cos
+
+    @njit
+    def both(x):
+        out = np.empty((len(x), 2))
+        for i in range(len(x)):
+            out[i, 0], out[i, 1] = _sin_cos(x[i])
+        return out
+
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.uniform(-1e4, 1e4, 200_000), rng.uniform(-7.0, 7.0, 200_000),
+                        np.arange(-64, 65) * math.pi / 4, [0.0, -0.0, 1e-300]])
+    got = both(x)
+    assert np.abs(got[:, 0] - np.sin(x)).max() <= 4.5e-16
+    assert np.abs(got[:, 1] - np.cos(x)).max() <= 4.5e-16
