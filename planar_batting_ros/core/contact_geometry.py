@@ -249,8 +249,9 @@ def _rows_by_kind(feature, bat_feature):
 
 @njit(cache=True, parallel=ROWS_IN_PARALLEL)
 def first_contacts(world, bodies, body, feature, samples, speed, duration):
-    """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), and
-    of each body over its pairs.
+    """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), of
+    each body over its pairs, and each pair's gap at the step's end where it has no contact
+    (its last sample; -inf where it has one).
 
     Pair p's gap is sampled from its body's time on, each sample at least ``1 / samples[p]`` of
     the rest of the step after the last (close enough that a contact cannot hide between two
@@ -263,31 +264,31 @@ def first_contacts(world, bodies, body, feature, samples, speed, duration):
     the tolerance, so the bodies touch without measurable overlap. Each evaluation of a pair's
     tip distance starts from the direction of its previous one.
     """
-    hit = np.empty(len(body))
+    hit, end = np.empty(len(body)), np.empty(len(body))
     bat_feature = world[6]
     if len(body) < PARALLEL_PAIRS:
         for r in range(len(body)):
             if feature[r] < bat_feature:
-                hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
-                                        samples[r], speed[r], duration)
+                hit[r], end[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
+                                                samples[r], speed[r], duration)
         for r in range(len(body)):
             if feature[r] == bat_feature:
-                hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
-                                        samples[r], speed[r], duration)
+                hit[r], end[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
+                                                samples[r], speed[r], duration)
     else:
         walls, bats = _rows_by_kind(feature, bat_feature)
         for i in prange(len(walls)):
             r = walls[i]
-            hit[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r], samples[r],
-                                    speed[r], duration)
+            hit[r], end[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
+                                            samples[r], speed[r], duration)
         for i in prange(len(bats)):
             r = bats[i]
-            hit[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r], samples[r],
-                                    speed[r], duration)
+            hit[r], end[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
+                                            samples[r], speed[r], duration)
     first = np.full(len(bodies[4]), np.inf)
     for r in range(len(body)):
         first[body[r]] = min(first[body[r]], hit[r])
-    return hit, first
+    return hit, first, end
 
 
 @njit(cache=True)
@@ -342,7 +343,8 @@ def sample_counts(body, feature, bat_feature, position, velocity, angular_veloci
 
 @njit(cache=True, inline="always")
 def _first_contact(pair, world, bodies, b, f, n, speed, duration):
-    """First contact time of one pair (see :func:`first_contacts`)."""
+    """First contact time of one pair, and its gap at the step's end where it has none (see
+    :func:`first_contacts`)."""
     start = bodies[5][b]
     spacing = (duration - start) / n
     t_prev = start
@@ -356,11 +358,11 @@ def _first_contact(pair, world, bodies, b, f, n, speed, duration):
             t = duration
         g, hint = _gap(pair, world, bodies, b, f, t, hint)
         if first and g_prev <= TOUCH_TOLERANCE and g < g_prev:
-            return start
+            return start, -np.inf
         if g <= 0.0 and g_prev > 0.0:
-            return _refine(pair, world, bodies, b, f, t_prev, g_prev, t, g, hint)
+            return _refine(pair, world, bodies, b, f, t_prev, g_prev, t, g, hint), -np.inf
         t_prev, g_prev, first = t, g, False
-    return np.inf
+    return np.inf, g_prev
 
 
 @njit(cache=True, inline="always")

@@ -366,15 +366,17 @@ class Simulator:
         body, feature, speed = self._reachable(state, t_now, body, feature, bat, side)
         samples = self._sample_count(state, bat, body, feature)
         searching = np.ones(len(body), dtype=bool)
+        end_gap = np.full(len(body), -np.inf)
         events = np.zeros(n, dtype=np.intp)
         impacts = []
         for _ in range(self.max_events):
             rows = np.flatnonzero(searching)
             if not len(rows):
                 break
-            hit, first = first_contacts(self._geometry, self._bodies(state, t_now, bat, side),
-                                        body[rows], feature[rows], samples[rows], speed[rows],
-                                        T)
+            hit, first, end = first_contacts(
+                self._geometry, self._bodies(state, t_now, bat, side), body[rows], feature[rows],
+                samples[rows], speed[rows], T)
+            end_gap[rows] = end
             winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]
             winner = winner[np.unique(body[winner], return_index=True)[1]]  # one per body
             hitting = body[winner]
@@ -394,7 +396,14 @@ class Simulator:
             searching[resolved["jammed"]] = False
             impacts.append(resolved["impacts"])
         self._advance(state, t_now, np.flatnonzero(t_now < T), T, target, closest)
-        correction = self._project(state, t_now, body, feature, bat, side)
+        # A body without an impact flew the whole step as the search sampled it, and the
+        # search's last sample of a pair is the step's end: a body whose every pair ended clear
+        # overlaps nothing, and the projection need not evaluate its pairs again (after an
+        # impact at N = 20,000, some 2,000 of 2,800 pairs).
+        clear = events == 0
+        clear[body[~(end_gap > PROJECT_TOUCH)]] = False
+        checked = ~clear[body]
+        correction = self._project(state, t_now, body[checked], feature[checked], bat, side)
         return StepResult(Impacts.concatenate(impacts), closest, correction)
 
     def _advance(self, state, t_now, index, t_new, target, closest) -> None:

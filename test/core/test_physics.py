@@ -469,3 +469,45 @@ def test_a_large_set_steps_bit_for_bit_as_its_parts(monkeypatch):
             np.testing.assert_array_equal(
                 getattr(state, field), np.concatenate([getattr(p, field) for p in parts]))
         t += step
+
+
+def test_a_pair_without_contact_reports_its_gap_at_the_steps_end():
+    """The step's final projection skips the bodies whose pairs all ended clear, trusting the
+    contact search's last sample of a pair without contact to be its gap at the step's end (a
+    lower bound above CLEAR_GAP, exact below)."""
+    rng = np.random.default_rng(12)
+    sim = simulator()
+    n = 3000
+    x = rng.uniform(0.5, 7.5, n)
+    state = BodyState.from_arrays(x, x * math.tan(0.35) + rng.uniform(0.6, 1.0, n),
+                                  rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.5, 0.5, n),
+                                  rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
+                                  rng.integers(0, len(SHAPES), n))
+    step, t = 0.02, 0.0
+    while t < 0.9:  # a crowd raining onto the bat, as the filter's set after a bounce
+        sim.step(state, sinusoid(0.6, step, t), noise_stddev=0.0)
+        t += step
+    ends, gaps, touching = [], [], 0
+    for _ in range(15):
+        bat = sinusoid(0.6, step, t)
+        body, feature = sim._candidates(state, bat)
+        side = sim._bat_side(state, bat.theta0)
+        hit, _, end = contact_geometry.first_contacts(
+            sim._geometry, sim._bodies(state, np.zeros(n), bat, side), body, feature,
+            sim._sample_count(state, bat, body, feature),
+            sim._closing_speed(state, body, feature, bat), bat.duration)
+        assert np.all(end[np.isfinite(hit)] == -np.inf)
+        touching += np.count_nonzero(np.isfinite(hit))
+        free = np.isinf(hit)
+        moved = state.copy()
+        sim.fly(moved, bat.duration)
+        ends.append(end[free])
+        gaps.append(sim.gaps(moved, float(bat.angle(bat.duration)))[body[free], feature[free]])
+        sim.step(state, bat, noise_stddev=0.0)
+        t += step
+    end, gap = np.concatenate(ends), np.concatenate(gaps)
+    assert len(end) > 5000 and touching > 500
+    assert np.all(end <= gap + 1e-12)
+    close = gap < CLEAR_GAP
+    assert close.sum() > 20
+    np.testing.assert_allclose(end[close], gap[close], rtol=0, atol=1e-12)
