@@ -432,6 +432,21 @@ def test_gaps_never_change_faster_than_the_closing_speed_bound(seed):
                   + 1e-9)
 
 
+def _crowd_on_the_bat(sim, rng, n):
+    """n bodies dropped over the whole length of the bat and stepped until most of them reach
+    it, as the filter's set after a bounce; returns (state, step, time)."""
+    x = rng.uniform(0.5, 7.5, n)
+    state = BodyState.from_arrays(x, x * math.tan(0.35) + rng.uniform(0.6, 1.0, n),
+                                  rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.5, 0.5, n),
+                                  rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
+                                  rng.integers(0, len(SHAPES), n))
+    step, t = 0.02, 0.0
+    while t < 0.9:
+        sim.step(state, sinusoid(0.6, step, t), noise_stddev=0.0)
+        t += step
+    return state, step, t
+
+
 def test_a_large_set_steps_bit_for_bit_as_its_parts(monkeypatch):
     """The narrow phase runs its pairs on all cores from PARALLEL_PAIRS on
     (core/parallel_rows.py); a body's step must not depend on that, nor on its company."""
@@ -442,19 +457,9 @@ def test_a_large_set_steps_bit_for_bit_as_its_parts(monkeypatch):
         return contact_geometry.first_contacts(world, bodies, body, *rest)
 
     monkeypatch.setattr(physics, "first_contacts", first_contacts)
-    rng = np.random.default_rng(11)
     sim = simulator()
-    # A crowd falling onto the whole length of the bat, as the filter's set does after a bounce.
     n = 10000
-    x = rng.uniform(0.5, 7.5, n)
-    state = BodyState.from_arrays(x, x * math.tan(0.35) + rng.uniform(0.6, 1.0, n),
-                                  rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.5, 0.5, n),
-                                  rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
-                                  rng.integers(0, len(SHAPES), n))
-    step, t = 0.02, 0.0
-    while t < 0.9:  # until most of them reach the bat
-        sim.step(state, sinusoid(0.6, step, t), noise_stddev=0.0)
-        t += step
+    state, step, t = _crowd_on_the_bat(sim, np.random.default_rng(11), n)
     for _ in range(5):
         bat = sinusoid(0.6, step, t)
         parts = [state.take(rows) for rows in np.array_split(np.arange(n), 40)]
@@ -475,18 +480,9 @@ def test_a_pair_without_contact_reports_its_gap_at_the_steps_end():
     """The step's final projection skips the bodies whose pairs all ended clear, trusting the
     contact search's last sample of a pair without contact to be its gap at the step's end (a
     lower bound above CLEAR_GAP, exact below)."""
-    rng = np.random.default_rng(12)
     sim = simulator()
     n = 3000
-    x = rng.uniform(0.5, 7.5, n)
-    state = BodyState.from_arrays(x, x * math.tan(0.35) + rng.uniform(0.6, 1.0, n),
-                                  rng.uniform(0, 2 * np.pi, n), rng.uniform(-0.5, 0.5, n),
-                                  rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n),
-                                  rng.integers(0, len(SHAPES), n))
-    step, t = 0.02, 0.0
-    while t < 0.9:  # a crowd raining onto the bat, as the filter's set after a bounce
-        sim.step(state, sinusoid(0.6, step, t), noise_stddev=0.0)
-        t += step
+    state, step, t = _crowd_on_the_bat(sim, np.random.default_rng(12), n)
     ends, gaps, touching = [], [], 0
     for _ in range(15):
         bat = sinusoid(0.6, step, t)
