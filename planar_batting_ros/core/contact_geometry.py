@@ -251,7 +251,8 @@ def _rows_by_kind(feature, bat_feature):
 def first_contacts(world, bodies, body, feature, samples, speed, duration):
     """Earliest contact time of each pair in ``[t_now[body], duration]`` (inf where none), of
     each body over its pairs, and each pair's gap at the step's end where it has no contact
-    (its last sample; -inf where it has one).
+    (its last sample, exact up to CLEAR_GAP and a lower bound above, as every gap the search
+    takes; -inf where it has one).
 
     Pair p's gap is sampled from its body's time on, each sample at least ``1 / samples[p]`` of
     the rest of the step after the last (close enough that a contact cannot hide between two
