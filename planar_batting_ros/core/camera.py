@@ -349,8 +349,8 @@ def image_log_likelihood(shapes: ShapeCatalog, bodies, camera: CameraConfig,
 
     For the common reading, both endpoints on the screen with a floor, in one compiled pass
     that weighs each body as soon as it is imaged (on all cores from PARALLEL_PROJECTIONS
-    bodies, as the projection): the images are never stored, and the likelihood's numpy
-    passes (0.7 ms at N = 20,000) run on both cores with the projection's threads awake.
+    bodies, as the projection): the likelihood, 0.7 ms of numpy passes at N = 20,000, runs
+    on both cores in the projection's own loop.
     """
     _check_likelihood(camera, floor)
     if not _on_screen(reading, camera) or floor == 0.0:

@@ -10,7 +10,8 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
    between impacts flight is deterministic.
 2. *Weighting* (Eq. (9)): the log-likelihood of the two noisy endpoints of the reading, with
    "not visible" and clipped endpoints modelled exactly and a small outlier floor
-   (:func:`planar_batting_ros.core.camera.log_likelihood`), added to log weights.
+   (:func:`planar_batting_ros.core.camera.image_log_likelihood`, the likelihood of the
+   particles' projected images), added to log weights.
 3. *Summaries*: the best particle (highest weight *before* resampling), the weighted mean and the
    2x2 position covariance, the entropy of Eq. (11) corrected (DESIGN §3),
 

@@ -42,12 +42,12 @@ class BodyState:
 
     def take(self, index) -> BodyState:
         """A new state of the bodies ``index`` (an index array or boolean mask)."""
-        index = _rows(index)
+        index = _indices(index)
         return BodyState(*(np.take(array, index, axis=0) for array in self._arrays()))
 
     def put(self, index, other: BodyState) -> None:
         """Overwrite the bodies ``index`` with ``other``'s, in place."""
-        index = _rows(index)
+        index = _indices(index)
         for array, values in zip(self._arrays(), other._arrays()):
             _put_rows(array, index, values)
 
@@ -69,7 +69,8 @@ class BodyState:
 # element a row): numpy's fancy indexing of 2-D arrays took 6-16 times as long on this machine,
 # 0.45 ms to gather 20,000 positions, which a resampling and the contact search do every frame.
 
-def _rows(index) -> np.ndarray:
+def _indices(index) -> np.ndarray:
+    """An index array or boolean mask as row indices (np.take reads a mask as 0s and 1s)."""
     index = np.asarray(index)
     return np.flatnonzero(index) if index.dtype == bool else index
 

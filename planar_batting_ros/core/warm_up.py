@@ -4,8 +4,8 @@ The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry
 function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the
 particle set's moments (:mod:`~planar_batting_ros.core.moments`), its roughening
 (:mod:`~planar_batting_ros.core.roughening`), ballistic flight
-(:mod:`~planar_batting_ros.core.flight`) and the impact law (:mod:`~planar_batting_ros.core.impact`)
-are compiled on their first call: about 15 s from
+(:mod:`~planar_batting_ros.core.flight`) and the impact law
+(:mod:`~planar_batting_ros.core.impact`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
 real-time node must not pay that at the first contact, so nodes call :func:`compile_kernels` at
 start-up, and the install step runs ``python -m planar_batting_ros.core.warm_up`` once so that
