@@ -35,7 +35,7 @@ class Frame:
 
     time: float
     truth: np.ndarray | None  # (7,) x, y, phi, vx, vy, omega, shape
-    belief: Belief
+    belief: Belief | None  # None when the run had no filter
     reading: camera_model.CameraReading
     update_seconds: float = math.nan  # wall time the filter's update took [s]
 
@@ -60,21 +60,24 @@ class Run:
     bat_history: JointTrack | None = None  # every joint state of the run (no horizon)
 
 
-def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float, seed: int,
-                 command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
+def run_lockstep(world: WorldConfig, estimator: EstimatorConfig | None, duration: float,
+                 seed: int, command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
                  on_frame=None, kidnap_times=(), snapshot_every: int = 0) -> Run:
     """Simulate ``duration`` seconds; every camera frame updates the filter.
 
     ``seed`` fixes the world (serves, impact noise), the camera noise and the filter's draws
-    through independent streams. ``on_frame(frame, filter)``, if given, sees each frame. At each
-    of ``kidnap_times`` the object is taken off the table (a drain the filter is not told of).
+    through independent streams; ``estimator`` None runs the rig and the camera alone (the
+    frames carry no belief; the world and camera draw the same). ``on_frame(frame, filter)``,
+    if given, sees each frame. At each of ``kidnap_times`` the object is taken off the table
+    (a drain the filter is not told of).
     Every ``snapshot_every``-th frame (0: none) the particle set is kept in ``Run.snapshots``.
     """
     kidnaps = sorted(kidnap_times)
     world_seed, camera_seed, filter_seed = np.random.SeedSequence(seed).spawn(3)
     rig = SimulatedRig(world, seed=world_seed, physics_period=physics_period)
     camera_rng = np.random.default_rng(camera_seed)
-    pf = ParticleFilter(estimator, world, rig.simulator, np.random.default_rng(filter_seed))
+    pf = None if estimator is None else ParticleFilter(estimator, world, rig.simulator,
+                                                       np.random.default_rng(filter_seed))
     track = JointTrack()
     history = JointTrack(horizon=math.inf)
     per_frame = max(1, round(1.0 / (world.camera.rate * physics_period)))
@@ -100,10 +103,10 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig, duration: float
         else:
             reading = camera_model.CameraReading(False, math.nan, math.nan)
         started = time.perf_counter()
-        belief = pf.update(reading, rig.time, track)
+        belief = None if pf is None else pf.update(reading, rig.time, track)
         frame = Frame(rig.time, truth, belief, reading, time.perf_counter() - started)
         run.frames.append(frame)
-        if snapshot_every and len(run.frames) % snapshot_every == 0:
+        if pf is not None and snapshot_every and len(run.frames) % snapshot_every == 0:
             run.snapshots.append(Snapshot(rig.time, pf.particles.copy(), pf.weights,
                                           rig.joint.theta))
         if on_frame is not None:
