@@ -1,8 +1,15 @@
 """How well *any* estimator can know the object in flight, from what the camera gives.
 
-Two measures, both optimistic for any real estimator:
+Measures, all optimistic for any real estimator:
 
 - the Cramér–Rao bound on the position (:func:`flight_position_bound`);
+- through bounces, the posterior over the position of an observer who knows everything else
+  (:func:`position_posterior_knowing_the_rest`): the shape, angle, velocity and spin at the
+  start, the bat's motion, and a world without impact noise. Its prior is the serve's own
+  distribution, so this is the exact Bayesian answer for that observer, and
+  :func:`largest_disk_mass` of it bounds the chance that *any* estimate of the position is
+  within a given distance: ``P(|estimate - truth| <= r | readings)`` is the posterior mass of the
+  disk of radius r about the estimate, so no estimate does better than the heaviest such disk;
 - the shape posterior of an observer who knows the object's pose exactly but not its shape
   (:func:`shape_posterior_knowing_the_pose`). In flight the track does not depend on the
   shape, so silhouettes are all the camera says about it; an observer who must also infer the
@@ -29,7 +36,10 @@ cannot beat this, whatever it does.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.signal import fftconvolve
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
@@ -127,3 +137,78 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
                               log_likelihood.reshape(count, samples)])
         posteriors[k] = normalized_weights(per_shape)
     return posteriors
+
+
+def position_posterior_knowing_the_rest(simulator: Simulator, world: WorldConfig,
+                                        start: np.ndarray, start_time: float,
+                                        frame_times: np.ndarray, readings: list,
+                                        bat: JointTrack, box: tuple, spacing: float = 0.02,
+                                        step: float = 0.005, floor: float = 0.0
+                                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The position posterior, after the last of ``frame_times``, of an observer who knows all
+    of the state ``start`` (7,) at ``start_time`` but its position, and the bat's motion
+    ``bat``, in a world whose impacts are exact (simulated without impact noise).
+
+    The prior is uniform over ``box`` (x_low, x_high, y_low, y_high [m]), on a grid of
+    ``spacing`` [m] without the points where the body would overlap a wall or the bat; each
+    point is simulated through the frames in steps of ``step`` (the world's physics period)
+    and weighed by the camera's likelihood of the readings (``floor``: 0 is the world's own
+    camera, which has no outliers). A spacing of 0.02 m resolves the posterior of this world's
+    camera: halving it moved :func:`largest_disk_mass` by at most 0.003 on its serves.
+
+    Returns ``(positions (M, 2) [m], weights (M,))``, the grid points where they are at the last
+    frame and their posterior weights (summing to one).
+    """
+    x_low, x_high, y_low, y_high = box
+    xs, ys = np.meshgrid(np.arange(x_low, x_high + 1e-9, spacing),
+                         np.arange(y_low, y_high + 1e-9, spacing))
+    rows = np.repeat(np.asarray(start, dtype=float)[None, :], xs.size, axis=0)
+    rows[:, 0], rows[:, 1] = xs.ravel(), ys.ravel()
+    bodies = BodyState.from_matrix(rows)
+    bodies = bodies.take(np.flatnonzero(~simulator.overlapping(bodies,
+                                                               bat.state_at(start_time)[0])))
+    log_likelihood = np.zeros(len(bodies))
+    time = start_time
+    for frame_time, reading in zip(frame_times, readings):
+        simulator.step_through(bodies, bat, time, frame_time, step, None, 0.0)
+        time = max(time, frame_time)
+        u_low, u_high, in_front = camera_model.project(simulator.shapes, bodies, world.camera)
+        log_likelihood += camera_model.log_likelihood(reading, u_low, u_high, in_front,
+                                                      world.camera, floor)
+    return bodies.position.copy(), normalized_weights(log_likelihood)
+
+
+# Weights below this share of the largest are left out of largest_disk_mass's histogram (and
+# their total added to the upper bound), so that a far-flung tail does not blow up its extent.
+NEGLIGIBLE_WEIGHT = 1e-12
+
+
+def largest_disk_mass(positions: np.ndarray, weights: np.ndarray, radius: float,
+                      cell: float | None = None) -> tuple[float, float]:
+    """``(lower, upper)``: brackets of the largest total weight a disk of ``radius`` can hold
+    of the weighted points ``positions`` (M, 2).
+
+    The weights are binned in square cells of side ``cell`` (default ``radius / 20``). Any disk
+    of radius r about a point c lies within the cells whose centres are at most r + sqrt(2) cell
+    from the centre of c's cell, and the disk about a cell's centre contains every cell whose
+    centre is within r - cell / sqrt(2) of it; the heaviest such sums of cells, over all
+    cells, are the bounds (a 2-D convolution).
+    """
+    cell = radius / 20.0 if cell is None else cell
+    weights = np.asarray(weights, dtype=float)
+    kept = weights > NEGLIGIBLE_WEIGHT * weights.max()
+    points = positions[kept]
+    low = points.min(axis=0)
+    index = np.floor((points - low) / cell).astype(np.intp)
+    grid = np.zeros(tuple(index.max(axis=0) + 1))
+    np.add.at(grid, (index[:, 0], index[:, 1]), weights[kept])
+
+    def heaviest(reach: float) -> float:
+        span = int(math.floor(reach / cell))
+        offsets = np.arange(-span, span + 1) * cell
+        disk = (np.hypot(*np.meshgrid(offsets, offsets)) <= reach).astype(float)
+        return float(fftconvolve(grid, disk, mode="full").max())
+
+    lower = heaviest(radius - cell / math.sqrt(2.0)) if radius > cell / math.sqrt(2.0) else 0.0
+    upper = heaviest(radius + math.sqrt(2.0) * cell) + float(weights[~kept].sum())
+    return max(0.0, lower), min(1.0, upper)
