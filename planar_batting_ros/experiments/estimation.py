@@ -12,13 +12,18 @@ being told (as after a drain). Per serve it measures:
   an observer who knows the pose (:func:`.information.shape_posterior_knowing_the_pose`): how
   much the silhouettes can say at all;
 - position error of the best particle after 2 s of flight (serves with no impact in their first
-  2 s), next to the Cramér–Rao bound of that flight (:mod:`.information`): no estimator can do
-  better than the bound on average;
+  2 s), next to the Cramér–Rao bound of that flight (:mod:`.information`): no unbiased
+  estimator can do better than the bound on average; and the most often any estimate could be
+  within 0.05 m then (the observer below, whose prior is the serve's);
 - claims: the first time the posterior of any shape reaches 0.9, and whether that shape is the
   true one. A filter whose posterior is calibrated is right in about 9 of 10 claims; a set that
   collapsed onto one shape by resampling luck is right about as often as chance (1 in 7);
 - entropy: whether it falls during impact-free flight and rises after impacts;
-- recovery: for re-served objects, the first time the best particle is within 0.1 m.
+- recovery: for re-served objects, the first time the best particle is within 0.1 m, and
+  whether it is within 0.1 m 3 s after the serve; next to the most any estimate could achieve
+  then: the heaviest 0.1 m disk of the position posterior of an observer who knows everything
+  but the position (:func:`.information.position_posterior_knowing_the_rest`), on the same
+  serve in a twin run of the world without impact noise.
 
 The figures are printed as a table; ``--plots DIR`` also writes PNG figures (entropy over time
 with the impacts marked, particle snapshots like the paper's Figs. 6-7).
@@ -42,6 +47,8 @@ from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.errors import PlanarBattingError
 from planar_batting_ros.experiments.information import (
     flight_position_bound,
+    largest_disk_mass,
+    position_posterior_knowing_the_rest,
     shape_posterior_knowing_the_pose,
     shape_posterior_knowing_the_start,
 )
@@ -49,9 +56,17 @@ from planar_batting_ros.experiments.lockstep import Run, run_lockstep
 
 IDENTIFIED = 0.9  # posterior of the true shape that counts as identified
 FOUND = 0.1  # [m] best-particle error that counts as found again
+FOUND_WINDOW = 3.0  # [s] after a re-serve in which to find the object again
 FLIGHT = 2.0  # [s] of flight after which the position error is measured
+FLIGHT_TARGET = 0.05  # [m] the estimator issue's median error after FLIGHT s of flight
 SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
 BOUNCE_WINDOW = 3.0  # [s] after the first impact in which a bounce may tell the shape
+# Grid spacing of the observer knowing all but the position, per unit of camera noise: at 0.1
+# a spacing of 0.02 m resolves its posterior (0.01 m moved its bounds by at most 0.003 on the
+# serves of seeds 0, 1 and 3). A finer camera would need more grid points than
+# OBSERVER_POINTS, and the observer is skipped.
+OBSERVER_SPACING = 0.2  # [m per screen unit]
+OBSERVER_POINTS = 250_000
 # Lowest posterior of the true shape the log score counts: a shape left without particles
 # would score minus infinity; this caps the penalty of one serve at log2(7e-3) = -7.2 bits.
 SCORE_FLOOR = 1e-3
@@ -84,6 +99,15 @@ class ServeRecord:
     shape_score: float
     start_known_shape_score: float
     found_time: float  # [s] since the serve until the best particle is within FOUND
+    # [m] best particle FOUND_WINDOW s after the serve; nan when the serve ended sooner
+    window_error: float
+    # Re-serves only (nan otherwise, or when the serve ended sooner): at most the chance that
+    # any estimate is within FOUND of the truth FOUND_WINDOW s after the serve, for an observer
+    # who knows everything but the position, on the same serve in a world without impact noise
+    rest_known_found_chance: float
+    # At most the chance that any estimate is within FLIGHT_TARGET after FLIGHT s of flight
+    # (the same observer; exact in this world, as no impact came yet); nan when not in flight
+    rest_known_flight_chance: float
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
     flight_bound: float  # [m] Cramer-Rao sqrt(trace) at the same instant; nan as above
@@ -92,11 +116,14 @@ class ServeRecord:
 
 
 def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog,
-                  run_seed: int, observers: dict | None = None) -> list[ServeRecord]:
+                  run_seed: int, observers: dict | None = None,
+                  position_known: dict | None = None) -> list[ServeRecord]:
     """Per-serve figures of one run. The observers' figures depend on the world's run alone
     (not on the filter), so ``observers``, if given, keeps them by (run_seed, serve) for
-    other particle counts to reuse."""
+    other particle counts to reuse. ``position_known``: :func:`position_observer_chances`
+    for this run (nan where missing)."""
     observers = {} if observers is None else observers
+    position_known = {} if position_known is None else position_known
     times = np.array([f.time for f in run.frames])
     entropy = np.array([f.belief.entropy for f in run.frames])
     serves = [e for e in run.events if e.kind == SERVE]
@@ -116,6 +143,9 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         p_true = posterior[:, shape]
         claim, claim_right = _first_claim(posterior, shape)
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
+        window_error = math.nan
+        if elapsed[-1] >= FOUND_WINDOW:
+            window_error = float(error[np.argmin(np.abs(elapsed - FOUND_WINDOW))])
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
         key = (run_seed, index)
         if key not in observers:
@@ -132,8 +162,10 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
                              bool(claim_right),
                              pose_known, start_known, start_known_claim, score,
                              start_known_score,
-                             _first(elapsed, error <= FOUND), math.nan, math.nan, math.nan,
-                             math.nan, [])
+                             _first(elapsed, error <= FOUND), window_error,
+                             position_known.get((index, FOUND_WINDOW), math.nan),
+                             position_known.get((index, FLIGHT), math.nan),
+                             math.nan, math.nan, math.nan, math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             k = int(np.argmin(np.abs(elapsed - FLIGHT)))
             record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
@@ -180,6 +212,52 @@ def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
             start_known_claim, start_known_score)
 
 
+def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed: int,
+                               duration: float, kidnaps: tuple) -> dict:
+    """What the observer who knows all but the position could achieve on the serves of run
+    ``run_seed``'s twin without impact noise (the same serves: the world draws them from a
+    stream of its own), as the upper bounds of :func:`largest_disk_mass`, by (serve index,
+    seconds after the serve):
+
+    - ``(index, FLIGHT)``: within FLIGHT_TARGET after FLIGHT s of impact-free flight, for
+      every serve that flies that long (the twin's flight is the run's, so this one is exact);
+    - ``(index, FOUND_WINDOW)``: within FOUND of the truth FOUND_WINDOW s after a re-serve
+      that lasts so long.
+
+    The observer's prior is the serve's box, moved by the object's displacement between the
+    serve and the first frame. Empty when the camera is so precise that the grid would exceed
+    OBSERVER_POINTS."""
+    spacing = OBSERVER_SPACING * world.camera.noise_stddev
+    x_range, y_range = world.serve.x_range, world.serve.y_range
+    if ((x_range[1] - x_range[0]) / spacing + 1) * (
+            (y_range[1] - y_range[0]) / spacing + 1) > OBSERVER_POINTS:
+        return {}
+    quiet = replace(world, impulse_noise_stddev=0.0)
+    twin = run_lockstep(quiet, None, duration, run_seed, kidnap_times=kidnaps)
+    simulator = Simulator(quiet, shapes)
+    serves = [e for e in twin.events if e.kind == SERVE]
+    impacts = np.array([e.time for e in twin.events if e.kind in (IMPACT_BAT, IMPACT_WALL)])
+    chances = {}
+    for index, serve in enumerate(serves, start=1):
+        windows = [(FOUND_WINDOW, FOUND)] if index > 1 else []
+        if not np.any((impacts > serve.time) & (impacts <= serve.time + FLIGHT)):
+            windows.append((FLIGHT, FLIGHT_TARGET))
+        for window, radius in windows:
+            frames = [f for f in twin.frames
+                      if serve.time < f.time <= serve.time + window + 1e-9]
+            if not frames or frames[-1].time - serve.time < window - 1e-6 or any(
+                    f.truth is None for f in frames):
+                continue  # the serve ended sooner
+            start = frames[0].truth
+            dx, dy = start[0] - serve.x, start[1] - serve.y
+            box = (x_range[0] + dx, x_range[1] + dx, y_range[0] + dy, y_range[1] + dy)
+            positions, weights = position_posterior_knowing_the_rest(
+                simulator, quiet, start, frames[0].time, np.array([f.time for f in frames]),
+                [f.reading for f in frames], twin.bat_history, box, spacing)
+            chances[(index, window)] = largest_disk_mass(positions, weights, radius)[1]
+    return chances
+
+
 def shape_score(p_true: float, shapes: int) -> float:
     """The log score of a shape posterior against the uniform prior [bits]: log2(p_true *
     shapes), p_true floored at SCORE_FLOOR. Its mean over serves is a proper score: no
@@ -206,13 +284,19 @@ def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, durati
              kidnap: float, seed: int, progress=None, observers: dict | None = None
              ) -> tuple[list[ServeRecord], list[Run]]:
     shapes = ShapeCatalog(density=world.density)
+    observers = {} if observers is None else observers
     records, runs = [], []
     for trial in range(trials):
         # The first trial keeps particle snapshots (10 Hz) for the figures.
         run = run_lockstep(world, estimator, duration, seed + trial, kidnap_times=(kidnap,),
                            snapshot_every=5 if trial == 0 else 0)
         runs.append(run)
-        records.extend(serve_records(run, trial, world, shapes, seed + trial, observers))
+        key = ("knowing all but the position", seed + trial)
+        if key not in observers:
+            observers[key] = position_observer_chances(world, shapes, seed + trial, duration,
+                                                       (kidnap,))
+        records.extend(serve_records(run, trial, world, shapes, seed + trial, observers,
+                                     observers[key]))
         if progress:
             progress(trial + 1, trials)
     return records, runs
@@ -265,13 +349,21 @@ def summary(records: list[ServeRecord]) -> dict:
             [r.flight_mean_error for r in flights]),
         "median Cramer-Rao bound after 2 s of flight [m]": _median(
             [r.flight_bound for r in flights]),
+        "within 0.05 m after 2 s of flight: at most, knowing all but the position": _mean(
+            [r.rest_known_flight_chance for r in flights
+             if not math.isnan(r.rest_known_flight_chance)]),
         "entropy falls in flight (fraction of serves)": _fraction([s < 0 for s in slopes]),
         "entropy rises after an impact (fraction of impacts)": _fraction([j > 0 for j in jumps]),
         "re-serves": len(reserves),
         "found again within 3 s of a re-serve (error <= 0.1 m)": _fraction(
-            [r.found_time <= 3.0 for r in reserves]),
+            [r.found_time <= FOUND_WINDOW for r in reserves]),
         "median time to find a re-served object [s]": _median(
             [r.found_time for r in reserves]),
+        "within 0.1 m 3 s after a re-serve": _fraction(
+            [r.window_error <= FOUND for r in reserves if not math.isnan(r.window_error)]),
+        "... at most, knowing all but the position (no impact noise)": _mean(
+            [r.rest_known_found_chance for r in reserves
+             if not math.isnan(r.rest_known_found_chance)]),
     }
 
 
