@@ -227,11 +227,10 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
     The observer's prior is the serve's box, moved by the object's displacement between the
     serve and the first frame. Empty when the camera is so precise that the grid would exceed
     OBSERVER_POINTS."""
+    if observer_grid_points(world) > OBSERVER_POINTS:
+        return {}
     spacing = OBSERVER_SPACING * world.camera.noise_stddev
     x_range, y_range = world.serve.x_range, world.serve.y_range
-    if ((x_range[1] - x_range[0]) / spacing + 1) * (
-            (y_range[1] - y_range[0]) / spacing + 1) > OBSERVER_POINTS:
-        return {}
     quiet = replace(world, impulse_noise_stddev=0.0)
     twin = run_lockstep(quiet, None, duration, run_seed, kidnap_times=kidnaps)
     simulator = Simulator(quiet, shapes)
@@ -256,6 +255,14 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
                 [f.reading for f in frames], twin.bat_history, box, spacing)
             chances[(index, window)] = largest_disk_mass(positions, weights, radius)[1]
     return chances
+
+
+def observer_grid_points(world: WorldConfig) -> int:
+    """Grid points of the observer who knows all but the position, for this camera."""
+    spacing = OBSERVER_SPACING * world.camera.noise_stddev
+    (x_low, x_high), (y_low, y_high) = world.serve.x_range, world.serve.y_range
+    return int((math.floor((x_high - x_low) / spacing + 1e-9) + 1)
+               * (math.floor((y_high - y_low) / spacing + 1e-9) + 1))
 
 
 def shape_score(p_true: float, shapes: int) -> float:
@@ -448,6 +455,11 @@ def main(argv=None) -> int:
             world = replace(world, camera=replace(world.camera, noise_stddev=args.camera_noise))
         world.validate()
         observers = {}  # the same world runs for every particle count
+        if observer_grid_points(world) > OBSERVER_POINTS:
+            print(f"note: the observer who knows all but the position is not run (its rows "
+                  f"print nan): camera noise {world.camera.noise_stddev:g} would need "
+                  f"{observer_grid_points(world):,} grid points, more than "
+                  f"{OBSERVER_POINTS:,}", file=sys.stderr)
         for count in args.particles:
             estimator = EstimatorConfig(**{
                 "particle_count": count, "measurement_noise_stddev": world.camera.noise_stddev,

@@ -33,3 +33,15 @@ def test_filter_parameters_set_on_the_command_line_run_and_are_reported(capsys):
     assert run_command(argv) == 0
     title = capsys.readouterr().out.splitlines()[0]
     assert title.endswith("shape_switch_probability 0.5, roughening_floor (0, 0, 0, 0, 0, 0)")
+
+
+def test_a_camera_too_precise_for_the_position_observer_says_so(capsys):
+    """Its grid would need 6 million points: the rows print nan, and the command says why."""
+    argv = ["--trials", "1", "--particles", "50", "--duration", "1", "--kidnap", "0.5",
+            "--camera-noise", "0.01"]
+    assert run_command(argv) == 0
+    captured = capsys.readouterr()
+    assert "the observer who knows all but the position is not run" in captured.err
+    assert "6,005,001 grid points" in captured.err
+    rows = [line for line in captured.out.splitlines() if "knowing all but the position" in line]
+    assert len(rows) == 2 and all(row.split()[-1] == "nan" for row in rows)
