@@ -1,4 +1,5 @@
-"""How well *any* estimator can know the object in flight, from what the camera gives.
+"""How well *any* estimator can know the object, in flight and through bounces, from what the
+camera gives.
 
 Measures, all optimistic for any real estimator:
 
