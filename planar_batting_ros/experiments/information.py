@@ -1,5 +1,4 @@
-"""How well *any* estimator can know the object, in flight and through bounces, from what the
-camera gives.
+"""What *any* estimator can know of the object from the camera, in flight and through bounces.
 
 Measures, all optimistic for any real estimator:
 
