@@ -288,8 +288,10 @@ def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
 
 
 def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, duration: float,
-             kidnap: float, seed: int, progress=None, observers: dict | None = None
-             ) -> tuple[list[ServeRecord], list[Run]]:
+             kidnap: float, seed: int, progress=None, observers: dict | None = None,
+             position_observer: bool = True) -> tuple[list[ServeRecord], list[Run]]:
+    """Seeded runs and their serves' figures; ``position_observer`` False leaves out the
+    observer who knows all but the position (its figures nan), which costs about 4 s a serve."""
     shapes = ShapeCatalog(density=world.density)
     observers = {} if observers is None else observers
     records, runs = [], []
@@ -299,11 +301,11 @@ def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, durati
                            snapshot_every=5 if trial == 0 else 0)
         runs.append(run)
         key = ("knowing all but the position", seed + trial)
-        if key not in observers:
+        if position_observer and key not in observers:
             observers[key] = position_observer_chances(world, shapes, seed + trial, duration,
                                                        (kidnap,))
         records.extend(serve_records(run, trial, world, shapes, seed + trial, observers,
-                                     observers[key]))
+                                     observers.get(key)))
         if progress:
             progress(trial + 1, trials)
     return records, runs
@@ -411,6 +413,10 @@ def parse_args(argv):
     parser.add_argument("--camera-noise", type=float, default=None,
                         help="override the camera's endpoint noise (world and filter)")
     parser.add_argument("--plots", default=None, help="directory for PNG figures")
+    parser.add_argument("--no-position-observer", dest="position_observer",
+                        action="store_false",
+                        help="leave out the observer who knows all but the position (about "
+                             "4 s a serve; its rows print nan)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="set a filter parameter (config/estimator.yaml lists them), e.g. "
                              "shape_switch_probability=0.02; repeatable")
@@ -455,17 +461,21 @@ def main(argv=None) -> int:
             world = replace(world, camera=replace(world.camera, noise_stddev=args.camera_noise))
         world.validate()
         observers = {}  # the same world runs for every particle count
-        if observer_grid_points(world) > OBSERVER_POINTS:
+        skipped = "--no-position-observer" if not args.position_observer else None
+        if args.position_observer and observer_grid_points(world) > OBSERVER_POINTS:
+            skipped = (f"camera noise {world.camera.noise_stddev:g} would need "
+                       f"{observer_grid_points(world):,} grid points, more than "
+                       f"{OBSERVER_POINTS:,}")
+        if skipped:
             print(f"note: the observer who knows all but the position is not run (its rows "
-                  f"print nan): camera noise {world.camera.noise_stddev:g} would need "
-                  f"{observer_grid_points(world):,} grid points, more than "
-                  f"{OBSERVER_POINTS:,}", file=sys.stderr)
+                  f"print nan): {skipped}", file=sys.stderr)
         for count in args.particles:
             estimator = EstimatorConfig(**{
                 "particle_count": count, "measurement_noise_stddev": world.camera.noise_stddev,
                 **args.param}).validate()
             records, runs = evaluate(world, estimator, args.trials, args.duration, args.kidnap,
-                                     args.seed, progress=_progress, observers=observers)
+                                     args.seed, progress=_progress, observers=observers,
+                                     position_observer=args.position_observer)
             print(format_summary(summary(records),
                                  f"N = {count} particles, {args.trials} trials, camera noise "
                                  f"{world.camera.noise_stddev:g}"

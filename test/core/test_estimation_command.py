@@ -35,13 +35,17 @@ def test_filter_parameters_set_on_the_command_line_run_and_are_reported(capsys):
     assert title.endswith("shape_switch_probability 0.5, roughening_floor (0, 0, 0, 0, 0, 0)")
 
 
-def test_a_camera_too_precise_for_the_position_observer_says_so(capsys):
-    """Its grid would need 6 million points: the rows print nan, and the command says why."""
-    argv = ["--trials", "1", "--particles", "50", "--duration", "1", "--kidnap", "0.5",
-            "--camera-noise", "0.01"]
+@pytest.mark.parametrize("option, reason", [
+    (["--camera-noise", "0.01"], "camera noise 0.01 would need 6,005,001 grid points"),
+    (["--no-position-observer"], "--no-position-observer"),
+])
+def test_a_position_observer_not_run_says_why(option, reason, capsys):
+    """Left out on request, or because its grid would need 6 million points: its rows print
+    nan, and the command says why."""
+    argv = ["--trials", "1", "--particles", "50", "--duration", "1", "--kidnap", "0.5", *option]
     assert run_command(argv) == 0
     captured = capsys.readouterr()
-    assert "the observer who knows all but the position is not run" in captured.err
-    assert "6,005,001 grid points" in captured.err
+    assert f"the observer who knows all but the position is not run (its rows print nan): " \
+           f"{reason}" in captured.err
     rows = [line for line in captured.out.splitlines() if "knowing all but the position" in line]
     assert len(rows) == 2 and all(row.split()[-1] == "nan" for row in rows)
