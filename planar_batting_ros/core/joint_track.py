@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from planar_batting_ros.core.bat import BatMotion
@@ -45,11 +47,21 @@ class JointTrack:
             return self._theta[-1] + self._rate[-1] * (stamp - self._t[-1]), self._rate[-1]
         if stamp <= self._t[0]:
             return self._theta[0], self._rate[0]
-        return (float(np.interp(stamp, self._t, self._theta)),
-                float(np.interp(stamp, self._t, self._rate)))
+        # np.interp's formula, bit for bit, found by bisection: np.interp would first copy
+        # the lists into arrays, 270 us a motion for the thousand samples of a 5 s horizon at
+        # 200 Hz. A node's frames fall inside the track (joint states come faster), as do the
+        # information observers' replays of a whole run.
+        j = bisect.bisect_right(self._t, stamp) - 1
+        span = self._t[j + 1] - self._t[j]
+        return (_interpolate(self._theta, j, span, stamp - self._t[j]),
+                _interpolate(self._rate, j, span, stamp - self._t[j]))
 
     def motion(self, start: float, end: float) -> BatMotion:
         """The bat's motion over [start, end] as a cubic Hermite through the two states."""
         theta0, rate0 = self.state_at(start)
         theta1, rate1 = self.state_at(end)
         return BatMotion(theta0, rate0, theta1, rate1, end - start)
+
+
+def _interpolate(values: list[float], j: int, span: float, offset: float) -> float:
+    return (values[j + 1] - values[j]) / span * offset + values[j]
