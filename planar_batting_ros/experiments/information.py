@@ -43,6 +43,7 @@ from scipy.signal import fftconvolve
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.estimator import IMAGE_TOLERANCE
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import log_mean_exp, normalized_weights
@@ -167,14 +168,16 @@ def position_posterior_knowing_the_rest(simulator: Simulator, world: WorldConfig
     bodies = BodyState.from_matrix(rows)
     bodies = bodies.take(np.flatnonzero(~simulator.overlapping(bodies,
                                                                bat.state_at(start_time)[0])))
+    iterations = camera_model.newton_iterations(
+        simulator.shapes, world.camera, world.table_box(),
+        IMAGE_TOLERANCE * world.camera.noise_stddev)
     log_likelihood = np.zeros(len(bodies))
     time = start_time
     for frame_time, reading in zip(frame_times, readings):
         simulator.step_through(bodies, bat, time, frame_time, step, None, 0.0)
         time = max(time, frame_time)
-        u_low, u_high, in_front = camera_model.project(simulator.shapes, bodies, world.camera)
-        log_likelihood += camera_model.log_likelihood(reading, u_low, u_high, in_front,
-                                                      world.camera, floor)
+        log_likelihood += camera_model.image_log_likelihood(
+            simulator.shapes, bodies, world.camera, reading, floor, iterations)
     return bodies.position.copy(), normalized_weights(log_likelihood)
 
 
