@@ -291,7 +291,7 @@ def evaluate(world: WorldConfig, estimator: EstimatorConfig, trials: int, durati
              kidnap: float, seed: int, progress=None, observers: dict | None = None,
              position_observer: bool = True) -> tuple[list[ServeRecord], list[Run]]:
     """Seeded runs and their serves' figures; ``position_observer`` False leaves out the
-    observer who knows all but the position (its figures nan), which costs about 4 s a serve."""
+    observer who knows all but the position (its figures nan), which costs about 2 s a serve."""
     shapes = ShapeCatalog(density=world.density)
     observers = {} if observers is None else observers
     records, runs = [], []
@@ -416,7 +416,7 @@ def parse_args(argv):
     parser.add_argument("--no-position-observer", dest="position_observer",
                         action="store_false",
                         help="leave out the observer who knows all but the position (about "
-                             "4 s a serve; its rows print nan)")
+                             "2 s a serve; its rows print nan)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="set a filter parameter (config/estimator.yaml lists them), e.g. "
                              "shape_switch_probability=0.02; repeatable")
