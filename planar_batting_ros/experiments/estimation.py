@@ -59,6 +59,9 @@ FOUND = 0.1  # [m] best-particle error that counts as found again
 FOUND_WINDOW = 3.0  # [s] after a re-serve in which to find the object again
 FLIGHT = 2.0  # [s] of flight after which the position error is measured
 FLIGHT_TARGET = 0.05  # [m] the estimator issue's median error after FLIGHT s of flight
+# [m] radii at which the observer's caps are taken after FLIGHT s of flight: where their mean
+# over the flights is below one half, no estimator's median error can be that small
+FLIGHT_RADII = (FLIGHT_TARGET, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0)
 SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
 BOUNCE_WINDOW = 3.0  # [s] after the first impact in which a bounce may tell the shape
 # Grid spacing of the observer knowing all but the position, per unit of camera noise: at 0.1
@@ -105,9 +108,10 @@ class ServeRecord:
     # any estimate is within FOUND of the truth FOUND_WINDOW s after the serve, for an observer
     # who knows everything but the position, on the same serve in a world without impact noise
     rest_known_found_chance: float
-    # At most the chance that any estimate is within FLIGHT_TARGET after FLIGHT s of flight
-    # (the same observer; exact in this world, as no impact came yet); nan when not in flight
-    rest_known_flight_chance: float
+    # At most the chance that any estimate is within each of FLIGHT_RADII after FLIGHT s of
+    # flight (the same observer; exact in this world, as no impact came yet); () when not in
+    # flight
+    rest_known_flight_chances: tuple
     flight_error: float  # [m] best particle after FLIGHT s of flight; nan when not in flight
     flight_mean_error: float  # [m] weighted mean, same instant
     flight_bound: float  # [m] Cramer-Rao sqrt(trace) at the same instant; nan as above
@@ -164,7 +168,7 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
                              start_known_score,
                              _first(elapsed, error <= FOUND), window_error,
                              position_known.get((index, FOUND_WINDOW), math.nan),
-                             position_known.get((index, FLIGHT), math.nan),
+                             position_known.get((index, FLIGHT), ()),
                              math.nan, math.nan, math.nan, math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             k = int(np.argmin(np.abs(elapsed - FLIGHT)))
@@ -219,8 +223,9 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
     stream of its own), as the upper bounds of :func:`largest_disk_mass`, by (serve index,
     seconds after the serve):
 
-    - ``(index, FLIGHT)``: within FLIGHT_TARGET after FLIGHT s of impact-free flight, for
-      every serve that flies that long (the twin's flight is the run's, so this one is exact);
+    - ``(index, FLIGHT)``: a tuple, within each of FLIGHT_RADII after FLIGHT s of impact-free
+      flight, for every serve that flies that long (the twin's flight is the run's, so these
+      are exact);
     - ``(index, FOUND_WINDOW)``: within FOUND of the truth FOUND_WINDOW s after a re-serve
       that lasts so long.
 
@@ -238,10 +243,10 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
     impacts = np.array([e.time for e in twin.events if e.kind in (IMPACT_BAT, IMPACT_WALL)])
     chances = {}
     for index, serve in enumerate(serves, start=1):
-        windows = [(FOUND_WINDOW, FOUND)] if index > 1 else []
+        windows = [(FOUND_WINDOW, (FOUND,))] if index > 1 else []
         if not np.any((impacts > serve.time) & (impacts <= serve.time + FLIGHT)):
-            windows.append((FLIGHT, FLIGHT_TARGET))
-        for window, radius in windows:
+            windows.append((FLIGHT, FLIGHT_RADII))
+        for window, radii in windows:
             frames = [f for f in twin.frames
                       if serve.time < f.time <= serve.time + window + 1e-9]
             if not frames or frames[-1].time - serve.time < window - 1e-6 or any(
@@ -253,7 +258,8 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
             positions, weights = position_posterior_knowing_the_rest(
                 simulator, quiet, start, frames[0].time, np.array([f.time for f in frames]),
                 [f.reading for f in frames], twin.bat_history, box, spacing)
-            chances[(index, window)] = largest_disk_mass(positions, weights, radius)[1]
+            caps = tuple(largest_disk_mass(positions, weights, r)[1] for r in radii)
+            chances[(index, window)] = caps if window == FLIGHT else caps[0]
     return chances
 
 
@@ -318,6 +324,8 @@ def summary(records: list[ServeRecord]) -> dict:
     flights = [r for r in records if not math.isnan(r.flight_error)]
     slopes = [r.entropy_slope for r in records if not math.isnan(r.entropy_slope)]
     jumps = [j for r in records for j in r.entropy_jumps]
+    caps = [r.rest_known_flight_chances for r in flights if r.rest_known_flight_chances]
+    flight_caps = np.mean(caps, axis=0) if caps else np.full(len(FLIGHT_RADII), math.nan)
     return {
         "serves": len(records),
         "shape identified within 3 s": _fraction([r.shape_time <= 3.0 for r in records]),
@@ -358,9 +366,10 @@ def summary(records: list[ServeRecord]) -> dict:
             [r.flight_mean_error for r in flights]),
         "median Cramer-Rao bound after 2 s of flight [m]": _median(
             [r.flight_bound for r in flights]),
-        "within 0.05 m after 2 s of flight: at most, knowing all but the position": _mean(
-            [r.rest_known_flight_chance for r in flights
-             if not math.isnan(r.rest_known_flight_chance)]),
+        "within 0.05 m after 2 s of flight: at most, knowing all but the position": (
+            flight_caps[0]),
+        "... so the median error then exceeds, for any estimate [m]": (
+            _median_error_exceeds(flight_caps)),
         "entropy falls in flight (fraction of serves)": _fraction([s < 0 for s in slopes]),
         "entropy rises after an impact (fraction of impacts)": _fraction([j > 0 for j in jumps]),
         "re-serves": len(reserves),
@@ -374,6 +383,16 @@ def summary(records: list[ServeRecord]) -> dict:
             [r.rest_known_found_chance for r in reserves
              if not math.isnan(r.rest_known_found_chance)]),
     }
+
+
+def _median_error_exceeds(mean_caps: np.ndarray) -> float:
+    """The largest of FLIGHT_RADII within which, by the observer's caps averaged over the
+    flights, fewer than half of them could be: no estimator's median error is that small
+    (nan without caps, 0 when even the smallest radius might hold half)."""
+    if np.isnan(mean_caps).any():
+        return math.nan
+    below = [r for r, cap in zip(FLIGHT_RADII, mean_caps) if cap < 0.5]
+    return float(max(below)) if below else 0.0
 
 
 def _fraction(flags) -> float:

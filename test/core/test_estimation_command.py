@@ -1,5 +1,6 @@
 """The estimation experiment's command line: filter parameters set from it, bad ones refused."""
 
+import numpy as np
 import pytest
 
 from planar_batting_ros.experiments import estimation
@@ -49,3 +50,12 @@ def test_a_position_observer_not_run_says_why(option, reason, capsys):
            f"{reason}" in captured.err
     rows = [line for line in captured.out.splitlines() if "knowing all but the position" in line]
     assert len(rows) == 2 and all(row.split()[-1] == "nan" for row in rows)
+
+
+def test_the_median_error_bound_is_the_largest_radius_fewer_than_half_could_be_within():
+    radii = estimation.FLIGHT_RADII
+    caps = [0.02, 0.1, 0.3, 0.45, 0.49, 0.5, 0.8, 0.9][:len(radii)]
+    assert estimation._median_error_exceeds(np.array(caps)) == radii[4]
+    assert estimation._median_error_exceeds(np.full(len(radii), 0.6)) == 0.0
+    assert estimation._median_error_exceeds(np.full(len(radii), 0.1)) == radii[-1]
+    assert np.isnan(estimation._median_error_exceeds(np.full(len(radii), np.nan)))
