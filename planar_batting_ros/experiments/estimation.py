@@ -63,6 +63,7 @@ FLIGHT_TARGET = 0.05  # [m] the estimator issue's median error after FLIGHT s of
 # over the flights is below one half, no estimator's median error can be that small
 FLIGHT_RADII = (FLIGHT_TARGET, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0)
 SILHOUETTE_WINDOW = 3.0  # [s] of impact-free flight in which silhouettes may tell the shape
+SHAPE_WINDOW = SILHOUETTE_WINDOW  # [s] after a serve by which the shape should be identified
 BOUNCE_WINDOW = 3.0  # [s] after the first impact in which a bounce may tell the shape
 # Grid spacing of the observer knowing all but the position, per unit of camera noise: at 0.1
 # a spacing of 0.02 m resolves its posterior (0.01 m moved its bounds by at most 0.003 on the
@@ -101,6 +102,13 @@ class ServeRecord:
     # an impact. The same for the observer knowing the serve's state.
     shape_score: float
     start_known_shape_score: float
+    # Posterior of the true shape SHAPE_WINDOW s after the serve; nan when the serve ended sooner
+    window_shape_probability: float
+    # The largest shape posterior of the observer knowing the serve's state at that time (the
+    # one knowing the pose, if no impact came before the serve's end): the chance that any
+    # estimator's most probable shape is the true one is at most its mean over the serves, and
+    # a posterior >= IDENTIFIED names its most probable shape; nan as above
+    start_known_window_top: float
     found_time: float  # [s] since the serve until the best particle is within FOUND
     # [m] best particle FOUND_WINDOW s after the serve; nan when the serve ended sooner
     window_error: float
@@ -147,15 +155,14 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
         p_true = posterior[:, shape]
         claim, claim_right = _first_claim(posterior, shape)
         error = np.array([np.hypot(*(f.belief.best.position[0] - f.truth[:2])) for f in frames])
-        window_error = math.nan
-        if elapsed[-1] >= FOUND_WINDOW:
-            window_error = float(error[np.argmin(np.abs(elapsed - FOUND_WINDOW))])
+        window_error = _at(elapsed, error, FOUND_WINDOW)
         mean_error = np.array([np.hypot(*(f.belief.mean[:2] - f.truth[:2])) for f in frames])
         key = (run_seed, index)
         if key not in observers:
             observers[key] = _observer_times(run, frames, elapsed, shape, first_impact, world,
                                              shapes, np.random.default_rng([run_seed, index]))
-        pose_known, start_known, start_known_claim, start_known_score = observers[key]
+        pose_known, start_known, start_known_claim, start_known_score, window_top = (
+            observers[key])
         score = math.nan
         if math.isfinite(first_impact):
             score = shape_score(p_true[elapsed <= first_impact + BOUNCE_WINDOW][-1],
@@ -165,7 +172,7 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
                              elapsed[claim] if claim is not None else math.inf,
                              bool(claim_right),
                              pose_known, start_known, start_known_claim, score,
-                             start_known_score,
+                             start_known_score, _at(elapsed, p_true, SHAPE_WINDOW), window_top,
                              _first(elapsed, error <= FOUND), window_error,
                              position_known.get((index, FOUND_WINDOW), math.nan),
                              position_known.get((index, FLIGHT), ()),
@@ -191,12 +198,14 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
 
 def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
                     first_impact: float, world: WorldConfig, shapes: ShapeCatalog,
-                    rng: np.random.Generator) -> tuple[float, float, bool | None, float]:
+                    rng: np.random.Generator
+                    ) -> tuple[float, float, bool | None, float, float]:
     """When the two observers of :mod:`.information` identify the shape: the one knowing the
     pose within the impact-free flight, the one knowing the serve's state within
     BOUNCE_WINDOW s of the first impact (nan without an impact); whether the latter's first
     claim named the true shape (None without a claim), and its :func:`shape_score` at the end
-    of that window (nan without an impact)."""
+    of that window (nan without an impact); the largest shape posterior SHAPE_WINDOW s after
+    the serve (ServeRecord.start_known_window_top)."""
     window = elapsed <= min(first_impact, SILHOUETTE_WINDOW)
     truths = np.array([f.truth for f in frames])
     readings = [f.reading for f in frames]
@@ -212,8 +221,14 @@ def _observer_times(run: Run, frames: list, elapsed: np.ndarray, shape: int,
         start_known = _first(elapsed[reach], posterior[:, shape] >= IDENTIFIED)
         _, start_known_claim = _first_claim(posterior, shape)
         start_known_score = shape_score(posterior[-1, shape], posterior.shape[1])
+        # Its frames reach past SHAPE_WINDOW unless the serve ended sooner.
+        window_top = _at(elapsed[reach], posterior.max(axis=1), SHAPE_WINDOW)
+    else:  # never an impact: in flight, knowing the start is knowing the pose
+        # (its last frame is the last one within SILHOUETTE_WINDOW = SHAPE_WINDOW s)
+        window_top = (float(pose_known[-1].max()) if elapsed[-1] >= SHAPE_WINDOW - 1e-6
+                      else math.nan)
     return (_first(elapsed[window], pose_known[:, shape] >= IDENTIFIED), start_known,
-            start_known_claim, start_known_score)
+            start_known_claim, start_known_score, window_top)
 
 
 def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed: int,
@@ -288,6 +303,14 @@ def _first_claim(posterior: np.ndarray, shape: int) -> tuple[int | None, bool | 
     return int(claims[0]), int(np.argmax(posterior[claims[0]])) == shape
 
 
+def _at(elapsed: np.ndarray, values: np.ndarray, when: float) -> float:
+    """``values`` at the frame nearest ``when`` [s since the serve]; nan when the frames end
+    before it."""
+    if not len(elapsed) or elapsed[-1] < when - 1e-6:
+        return math.nan
+    return float(values[np.argmin(np.abs(elapsed - when))])
+
+
 def _first(elapsed: np.ndarray, reached: np.ndarray) -> float:
     hits = np.flatnonzero(reached)
     return float(elapsed[hits[0]]) if len(hits) else math.inf
@@ -332,6 +355,12 @@ def summary(records: list[ServeRecord]) -> dict:
         "shape identified within 3 s (first serves)": _fraction(
             [r.shape_time <= 3.0 for r in firsts]),
         "median time to identify the shape [s]": _median([r.shape_time for r in records]),
+        "shape identified 3 s after the serve (posterior >= 0.9 then)": _fraction(
+            [r.window_shape_probability >= IDENTIFIED for r in records
+             if not math.isnan(r.window_shape_probability)]),
+        "... at most, for any estimate (observer knowing the serve's state)": _mean(
+            [r.start_known_window_top for r in records
+             if not math.isnan(r.start_known_window_top)]),
         # Silhouettes barely tell the shapes apart; bounces should (the paper, Sec. VII).
         "shape identified within 3 s of the first impact (serves with one)": _fraction(
             [r.shape_time <= r.first_impact + BOUNCE_WINDOW for r in records

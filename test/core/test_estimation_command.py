@@ -59,3 +59,12 @@ def test_the_median_error_bound_is_the_largest_radius_fewer_than_half_could_be_w
     assert estimation._median_error_exceeds(np.full(len(radii), 0.6)) == 0.0
     assert estimation._median_error_exceeds(np.full(len(radii), 0.1)) == radii[-1]
     assert np.isnan(estimation._median_error_exceeds(np.full(len(radii), np.nan)))
+
+
+def test_a_figure_at_a_time_after_the_serve_is_the_nearest_frame_or_nan_if_it_ended():
+    elapsed = np.arange(1, 152) * 0.02 - 0.005  # frames 5 ms off the serve's tick
+    values = np.arange(151.0)
+    assert estimation._at(elapsed, values, 3.0) == 149.0
+    assert estimation._at(elapsed, values, 1.0) == 49.0
+    assert np.isnan(estimation._at(elapsed[:100], values[:100], 3.0))
+    assert np.isnan(estimation._at(elapsed[:0], values[:0], 3.0))
