@@ -351,9 +351,10 @@ def summary(records: list[ServeRecord]) -> dict:
     flight_caps = np.mean(caps, axis=0) if caps else np.full(len(FLIGHT_RADII), math.nan)
     return {
         "serves": len(records),
-        "shape identified within 3 s": _fraction([r.shape_time <= 3.0 for r in records]),
+        "shape identified within 3 s": _fraction(
+            [r.shape_time <= SHAPE_WINDOW for r in records]),
         "shape identified within 3 s (first serves)": _fraction(
-            [r.shape_time <= 3.0 for r in firsts]),
+            [r.shape_time <= SHAPE_WINDOW for r in firsts]),
         "median time to identify the shape [s]": _median([r.shape_time for r in records]),
         "shape identified 3 s after the serve (posterior >= 0.9 then)": _fraction(
             [r.window_shape_probability >= IDENTIFIED for r in records
