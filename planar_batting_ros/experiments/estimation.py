@@ -22,7 +22,7 @@ being told (as after a drain). Per serve it measures:
 - recovery: for re-served objects, the first time the best particle is within 0.1 m, and
   whether it is within 0.1 m 3 s after the serve; next to the most any estimate could achieve
   then: the heaviest 0.1 m disk of the position posterior of an observer who knows everything
-  but the position (:func:`.information.position_posterior_knowing_the_rest`), on the same
+  but the position (:func:`.information.position_posteriors_knowing_the_rest`), on the same
   serve in a twin run of the world without impact noise.
 
 The figures are printed as a table; ``--plots DIR`` also writes PNG figures (entropy over time
@@ -48,7 +48,7 @@ from planar_batting_ros.errors import PlanarBattingError
 from planar_batting_ros.experiments.information import (
     flight_position_bound,
     largest_disk_mass,
-    position_posterior_knowing_the_rest,
+    position_posteriors_knowing_the_rest,
     shape_posterior_knowing_the_pose,
     shape_posterior_knowing_the_start,
 )
@@ -178,8 +178,8 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
                              position_known.get((index, FLIGHT), ()),
                              math.nan, math.nan, math.nan, math.nan, [])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
-            k = int(np.argmin(np.abs(elapsed - FLIGHT)))
-            record.flight_error, record.flight_mean_error = float(error[k]), float(mean_error[k])
+            record.flight_error = _at(elapsed, error, FLIGHT)
+            record.flight_mean_error = _at(elapsed, mean_error, FLIGHT)
             first_frame = frames[0]
             bound = flight_position_bound(world, shapes, first_frame.truth,
                                           FLIGHT - elapsed[0])
@@ -258,23 +258,32 @@ def position_observer_chances(world: WorldConfig, shapes: ShapeCatalog, run_seed
     impacts = np.array([e.time for e in twin.events if e.kind in (IMPACT_BAT, IMPACT_WALL)])
     chances = {}
     for index, serve in enumerate(serves, start=1):
-        windows = [(FOUND_WINDOW, (FOUND,))] if index > 1 else []
+        windows = {FOUND_WINDOW: (FOUND,)} if index > 1 else {}
         if not np.any((impacts > serve.time) & (impacts <= serve.time + FLIGHT)):
-            windows.append((FLIGHT, FLIGHT_RADII))
-        for window, radii in windows:
-            frames = [f for f in twin.frames
-                      if serve.time < f.time <= serve.time + window + 1e-9]
-            if not frames or frames[-1].time - serve.time < window - 1e-6 or any(
-                    f.truth is None for f in frames):
-                continue  # the serve ended sooner
-            start = frames[0].truth
-            dx, dy = start[0] - serve.x, start[1] - serve.y
-            box = (x_range[0] + dx, x_range[1] + dx, y_range[0] + dy, y_range[1] + dy)
-            positions, weights = position_posterior_knowing_the_rest(
-                simulator, quiet, start, frames[0].time, np.array([f.time for f in frames]),
-                [f.reading for f in frames], twin.bat_history, box, spacing)
-            caps = tuple(largest_disk_mass(positions, weights, r)[1] for r in radii)
-            chances[(index, window)] = caps if window == FLIGHT else caps[0]
+            windows[FLIGHT] = FLIGHT_RADII
+        frames = [f for f in twin.frames
+                  if serve.time < f.time <= serve.time + max(windows, default=0.0) + 1e-9]
+        # The frame that ends each window the serve lasts (one simulation serves them all).
+        ends = {}
+        for window, radii in windows.items():
+            within = [k for k, f in enumerate(frames) if f.time <= serve.time + window + 1e-9]
+            if within and frames[within[-1]].time - serve.time >= window - 1e-6 and all(
+                    frames[k].truth is not None for k in within):
+                ends[within[-1]] = (window, radii)
+        if not ends:
+            continue  # the serve ended sooner
+        frames = frames[:max(ends) + 1]
+        start = frames[0].truth
+        dx, dy = start[0] - serve.x, start[1] - serve.y
+        box = (x_range[0] + dx, x_range[1] + dx, y_range[0] + dy, y_range[1] + dy)
+        posteriors = position_posteriors_knowing_the_rest(
+            simulator, quiet, start, frames[0].time, np.array([f.time for f in frames]),
+            [f.reading for f in frames], twin.bat_history, box, spacing)
+        for k, (positions, weights) in enumerate(posteriors):
+            if k in ends:
+                window, radii = ends[k]
+                caps = tuple(largest_disk_mass(positions, weights, r)[1] for r in radii)
+                chances[(index, window)] = caps if window == FLIGHT else caps[0]
     return chances
 
 

@@ -4,7 +4,7 @@ Measures, all optimistic for any real estimator:
 
 - the Cramér–Rao bound on the position (:func:`flight_position_bound`);
 - through bounces, the posterior over the position of an observer who knows everything else
-  (:func:`position_posterior_knowing_the_rest`): the shape, angle, velocity and spin at the
+  (:func:`position_posteriors_knowing_the_rest`): the shape, angle, velocity and spin at the
   start, the bat's motion, and a world without impact noise. Its prior is the serve's own
   distribution, so this is the exact Bayesian answer for that observer, and
   :func:`largest_disk_mass` of it bounds the chance that *any* estimate of the position is
@@ -37,6 +37,7 @@ cannot beat this, whatever it does.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 from scipy.signal import fftconvolve
@@ -140,15 +141,15 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
     return posteriors
 
 
-def position_posterior_knowing_the_rest(simulator: Simulator, world: WorldConfig,
-                                        start: np.ndarray, start_time: float,
-                                        frame_times: np.ndarray, readings: list,
-                                        bat: JointTrack, box: tuple, spacing: float = 0.02,
-                                        step: float = 0.005, floor: float = 0.0
-                                        ) -> tuple[np.ndarray, np.ndarray]:
-    """The position posterior, after the last of ``frame_times``, of an observer who knows all
-    of the state ``start`` (7,) at ``start_time`` but its position, and the bat's motion
-    ``bat``, in a world whose impacts are exact (simulated without impact noise).
+def position_posteriors_knowing_the_rest(simulator: Simulator, world: WorldConfig,
+                                         start: np.ndarray, start_time: float,
+                                         frame_times: np.ndarray, readings: list,
+                                         bat: JointTrack, box: tuple, spacing: float = 0.02,
+                                         step: float = 0.005, floor: float = 0.0
+                                         ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The position posterior, after each of ``frame_times``, of an observer who knows all of
+    the state ``start`` (7,) at ``start_time`` but its position, and the bat's motion ``bat``,
+    in a world whose impacts are exact (simulated without impact noise).
 
     The prior is uniform over ``box`` (x_low, x_high, y_low, y_high [m]), on a grid of
     ``spacing`` [m] without the points where the body would overlap a wall or the bat; each
@@ -157,8 +158,9 @@ def position_posterior_knowing_the_rest(simulator: Simulator, world: WorldConfig
     camera, which has no outliers). A spacing of 0.02 m resolves the posterior of this world's
     camera: halving it moved :func:`largest_disk_mass` by at most 0.003 on its serves.
 
-    Returns ``(positions (M, 2) [m], weights (M,))``, the grid points where they are at the last
-    frame and their posterior weights (summing to one).
+    Yields, after each frame, ``(positions (M, 2) [m], weights (M,))``: the grid points where
+    they are then and their posterior weights (summing to one). ``positions`` is the
+    simulation's own array, valid until the next frame is asked for.
     """
     x_low, x_high, y_low, y_high = box
     xs, ys = np.meshgrid(np.arange(x_low, x_high + 1e-9, spacing),
@@ -178,7 +180,7 @@ def position_posterior_knowing_the_rest(simulator: Simulator, world: WorldConfig
         time = max(time, frame_time)
         log_likelihood += camera_model.image_log_likelihood(
             simulator.shapes, bodies, world.camera, reading, floor, iterations)
-    return bodies.position.copy(), normalized_weights(log_likelihood)
+        yield bodies.position, normalized_weights(log_likelihood)
 
 
 # Weights below this share of the largest are left out of largest_disk_mass's histogram (and

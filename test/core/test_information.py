@@ -118,7 +118,7 @@ def _knowing_the_rest(noise_stddev: float, box_half_width: float | None, duratio
     from dataclasses import replace
 
     from planar_batting_ros.core.physics import Simulator
-    from planar_batting_ros.experiments.information import position_posterior_knowing_the_rest
+    from planar_batting_ros.experiments.information import position_posteriors_knowing_the_rest
 
     world = replace(WORLD, impulse_noise_stddev=0.0,
                     camera=replace(WORLD.camera, noise_stddev=noise_stddev))
@@ -129,7 +129,7 @@ def _knowing_the_rest(noise_stddev: float, box_half_width: float | None, duratio
     x, y = BOUNCING_START[:2]
     box = ((world.serve.x_range + world.serve.y_range) if box_half_width is None else
            (x - box_half_width, x + box_half_width, y - box_half_width, y + box_half_width))
-    positions, weights = position_posterior_knowing_the_rest(
+    *_, (positions, weights) = position_posteriors_knowing_the_rest(
         simulator, world, BOUNCING_START, 0.0, times, readings, bat, box)
     return positions, weights, truth.position[0], bounced
 
