@@ -34,6 +34,7 @@ CONSOLE_SCRIPTS = [
     'world_sim = planar_batting_ros.nodes.world_sim:main',
     'camera = planar_batting_ros.nodes.camera:main',
     'estimator = planar_batting_ros.nodes.estimator:main',
+    'planar-batting = planar_batting_ros.cli:main',
 ]
 
 SHIM_DIR = os.path.join('build', 'pbr_shims')
