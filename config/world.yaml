@@ -20,20 +20,31 @@ walls:
   end: [8.5, -5.0]
 drain_height: -5.0
 density: 0.0025
-bat: {length: 8.0, angle_min: -0.5235987755982988, angle_max: 0.5235987755982988,
+bat: {length: 6.5, angle_min: -0.5235987755982988, angle_max: 0.5235987755982988,
   velocity_limit: 1.0, acceleration_limit: 4.0}
 goal:
   center: [7.0, 3.0]
   radius: 0.8
   deltas: [0.07, 0.08, 0.09, 0.1, 0.11, 0.12, 0.13, 0.14, 0.15]
-camera:
+# Planar pinhole cameras: optical axis along `direction`, screen axis that turned +90 degrees,
+# screen u in [-screen_half_width, screen_half_width], endpoint noise in screen units.
+cameras:
+- name: side
   center: [-8.0, 2.5]
+  direction: [1.0, 0.0]
   focal_length: 1.5
   screen_half_width: 1.0
-  noise_stddev: 0.1
+  noise_stddev: 0.01
+  rate: 50.0
+- name: overhead
+  center: [4.1, 14.0]
+  direction: [0.0, -1.0]
+  focal_length: 1.2
+  screen_half_width: 1.0
+  noise_stddev: 0.01
   rate: 50.0
 serve:
-  x_range: [1.0, 7.0]
+  x_range: [1.0, 6.0]
   y_range: [3.0, 7.0]
   speed_range: 0.5
   spin_range: 1.0

@@ -50,7 +50,7 @@ class Wall:
 class BatConfig:
     """A revolute arm with its joint at the origin; theta = 0 points along +x."""
 
-    length: float = 8.0
+    length: float = 6.5  # DESIGN §3: its sweep keeps clear of the goal
     angle_min: float = -math.pi / 6
     angle_max: float = math.pi / 6
     velocity_limit: float = 1.0  # [rad/s]
@@ -81,13 +81,24 @@ class GoalConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """A planar pinhole camera: optical axis +x, screen axis +y, screen u in [-h, h]."""
+    """A planar pinhole camera at ``center`` looking along ``direction`` (its optical axis,
+    any non-zero vector; normalised in :attr:`axis`). Its screen axis is the optical axis
+    turned +90 degrees; a point at depth ``d`` along the axis and offset ``s`` along the screen
+    axis images at ``u = f s / d``, on a screen ``u in [-h, h]``."""
 
+    name: str = "side"
     center: tuple[float, float] = (-8.0, 2.5)
+    direction: tuple[float, float] = (1.0, 0.0)
     focal_length: float = 1.5
     screen_half_width: float = 1.0
-    noise_stddev: float = 0.1  # endpoint noise [screen units]
+    noise_stddev: float = 0.01  # endpoint noise [screen units]
     rate: float = 50.0  # [Hz]
+
+    @property
+    def axis(self) -> tuple[float, float]:
+        """(cos, sin) of the optical axis's direction in the world."""
+        length = math.hypot(*self.direction)
+        return self.direction[0] / length, self.direction[1] / length
 
     def validate(self, prefix: str = "camera") -> None:
         require(self.focal_length > 0, f"{prefix}.focal_length", "> 0", self.focal_length)
@@ -95,13 +106,22 @@ class CameraConfig:
                  self.screen_half_width)
         require(self.noise_stddev >= 0, f"{prefix}.noise_stddev", ">= 0", self.noise_stddev)
         require(0 < self.rate <= 1000, f"{prefix}.rate", "in (0, 1000] [Hz]", self.rate)
+        require(math.hypot(*self.direction) > 0, f"{prefix}.direction", "a non-zero vector",
+                 self.direction)
+
+
+def _default_cameras() -> tuple[CameraConfig, ...]:
+    """DESIGN §3: ``side`` looking along +x, ``overhead`` above the glass ceiling looking
+    down, both 50 Hz on the same instants with endpoint noise 0.01."""
+    return (CameraConfig("side", (-8.0, 2.5), (1.0, 0.0), 1.5),
+            CameraConfig("overhead", (4.1, 14.0), (0.0, -1.0), 1.2))
 
 
 @dataclass(frozen=True)
 class ServeConfig:
     """The distribution new objects are drawn from (uniform in each box, shape uniform)."""
 
-    x_range: tuple[float, float] = (1.0, 7.0)
+    x_range: tuple[float, float] = (1.0, 6.0)  # over the bat
     y_range: tuple[float, float] = (3.0, 7.0)
     speed_range: float = 0.5  # each velocity component in [-s, s] [m/s]
     spin_range: float = 1.0  # angular velocity in [-w, w] [rad/s]
@@ -137,7 +157,7 @@ class WorldConfig:
     density: float = 0.0025  # areal density of the objects [kg/m^2]
     bat: BatConfig = field(default_factory=BatConfig)
     goal: GoalConfig = field(default_factory=GoalConfig)
-    camera: CameraConfig = field(default_factory=CameraConfig)
+    cameras: tuple[CameraConfig, ...] = field(default_factory=_default_cameras)
     serve: ServeConfig = field(default_factory=ServeConfig)
     trial_duration: float = 200.0  # [s]
 
@@ -147,6 +167,14 @@ class WorldConfig:
         xs = [p[0] for w in self.walls for p in (w.start, w.end)]
         ys = [p[1] for w in self.walls for p in (w.start, w.end)]
         return min(xs), max(xs), self.drain_height, max(ys)
+
+    def camera(self, name: str) -> CameraConfig:
+        """The camera called ``name``; :class:`ConfigError` listing the names otherwise."""
+        for camera in self.cameras:
+            if camera.name == name:
+                return camera
+        raise ConfigError(f"no camera named {name!r} in the world; its cameras: "
+                          f"{', '.join(c.name for c in self.cameras)}")
 
     def validate(self) -> WorldConfig:
         require(0 <= self.restitution <= 1, "restitution", "in [0, 1]", self.restitution)
@@ -164,12 +192,20 @@ class WorldConfig:
                      wall.start)
         self.bat.validate()
         self.goal.validate()
-        self.camera.validate()
+        require(len(self.cameras) > 0, "cameras", "a non-empty list of cameras", self.cameras)
+        names = [camera.name for camera in self.cameras]
+        for i, camera in enumerate(self.cameras):
+            camera.validate(f"cameras[{i}]")
+        require(len(set(names)) == len(names), "cameras", "cameras with distinct names", names)
         self.serve.validate()
         return self
 
 
-_SECTIONS = {"bat": BatConfig, "goal": GoalConfig, "camera": CameraConfig, "serve": ServeConfig}
+_SECTIONS = {"bat": BatConfig, "goal": GoalConfig, "serve": ServeConfig}
+_LISTS = {"walls": Wall, "cameras": CameraConfig}
+OLD_CAMERA_FORM = ("the world file's 'camera:' section is the old one-camera form; write "
+                   "'cameras:', a list of named cameras, e.g. cameras: [{name: side, center: "
+                   "[-8.0, 2.5], direction: [1.0, 0.0], focal_length: 1.5, noise_stddev: 0.1}]")
 
 
 def _as_tuple(value):
@@ -181,14 +217,19 @@ def _build(cls, data: dict, prefix: str):
         raise ConfigError(f"{prefix or 'the file'} must be a mapping, got {data!r}")
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(known))
+    if cls is WorldConfig and "camera" in unknown:
+        raise ConfigError(OLD_CAMERA_FORM)
     if unknown:
         raise ConfigError(f"unknown key {prefix}{unknown[0]!r}; allowed: {', '.join(known)}")
     values = {}
     for key, value in data.items():
         if key in _SECTIONS and cls is WorldConfig:
             values[key] = _build(_SECTIONS[key], value, f"{key}.")
-        elif key == "walls":
-            values[key] = tuple(_build(Wall, w, f"walls[{i}].") for i, w in enumerate(value))
+        elif key in _LISTS and cls is WorldConfig:
+            if not isinstance(value, list):
+                raise ConfigError(f"{key} must be a list, got {value!r}")
+            values[key] = tuple(_build(_LISTS[key], item, f"{key}[{i}].")
+                                for i, item in enumerate(value))
         else:
             values[key] = _as_tuple(value)
     try:
@@ -228,7 +269,7 @@ def world_config_to_dict(config: WorldConfig) -> dict:
         value = getattr(config, f.name)
         if dataclasses.is_dataclass(value):
             out[f.name] = {k: plain(v) for k, v in dataclasses.asdict(value).items()}
-        elif f.name == "walls":
+        elif f.name in _LISTS:
             out[f.name] = [{k: plain(v) for k, v in dataclasses.asdict(w).items()} for w in value]
         else:
             out[f.name] = plain(value)
