@@ -2,11 +2,14 @@
 
 Projection
 ----------
-The camera sits at ``c`` with its optical axis along +x and its screen axis along +y. A world
-point ``p`` with ``p_x > c_x`` seen along the bearing ``b = atan2(p_y - c_y, p_x - c_x)`` lands at
-the screen coordinate
+The camera sits at ``c`` with its optical axis along the unit vector ``a`` (any direction;
+``CameraConfig.direction``) and its screen axis along ``a`` turned +90 degrees. Everything below
+is computed in the camera's frame, where the optical axis is +x and the screen axis +y: a world
+point ``p`` is ``R(-alpha) (p - c)`` there (``alpha`` the axis's angle), and a body's angle is
+``phi - alpha``. A point with ``p_x > 0`` in that frame, seen along the bearing
+``b = atan2(p_y, p_x)``, lands at the screen coordinate
 
-    u = f (p_y - c_y) / (p_x - c_x) = f tan b.
+    u = f p_y / p_x = f tan b.
 
 ``u`` increases with ``b``, so the image of a convex body is the segment between the bearings of
 its two tangent rays from ``c``. A ray at bearing ``b`` has direction ``d(b) = (cos b, sin b)`` and
@@ -24,16 +27,17 @@ circumscribed circle's tangent ``b_c +- asin(r / d)`` overshoots once by a fract
 then converges monotonically and quadratically; :data:`NEWTON_ITERATIONS` steps reach machine
 precision for every shape of the catalog anywhere on the table (checked by the tests). The
 iterates are kept between the centre's bearing and the start, where the root lies; even so a body
-that almost touches the camera's plane (``x - c_x < 1.5 r``; on the table it is ``> 15 r``) may
-converge to a wrong tangent.
+that almost touches the camera's plane (depth ``< 1.5 r``; on the table both default cameras
+see it at ``> 8 r``) may converge to a wrong tangent.
 
 Sensor model
 ------------
 A reading adds independent Gaussian noise ``sigma`` to the two endpoints, ``z1 = u_low + e1``,
 ``z2 = u_high + e2``, sorts the pair and clips it to the screen ``[-w, w]``: a clipped endpoint
 reads exactly ``-w`` or ``w``. The body is *not visible* when it is not wholly in front of the
-camera (``x - c_x <= r``, ``r`` its circumscribed radius) or when both noisy endpoints fall on the
-same side off the screen (both ``< -w`` or both ``> w``); then ``u_min = u_max = NaN``.
+camera (depth along the axis ``<= r``, ``r`` its circumscribed radius) or when both noisy
+endpoints fall on the same side off the screen (both ``< -w`` or both ``> w``); then
+``u_min = u_max = NaN``.
 
 Likelihood (Eq. (9), ``w_i = P(o_t | s_i)``)
 --------------------------------------------
@@ -134,14 +138,22 @@ def project(shapes: ShapeCatalog, bodies, camera: CameraConfig,
     -------
     u_low, u_high : (N,) ndarrays, lower and upper image endpoints [screen units]; NaN where the
         body is not in front
-    in_front : (N,) bool ndarray, the whole body is in front of the camera (``x - c_x > r``)
+    in_front : (N,) bool ndarray, the whole body is in front of the camera (its depth along
+        the optical axis exceeds its circumscribed radius)
     """
     position, angle, shape = _pose_arrays(bodies)
-    return _project_many(*shapes.tables, shapes.radius, float(camera.center[0]),
-                         float(camera.center[1]), float(camera.focal_length),
+    return _project_many(*shapes.tables, shapes.radius, *_camera_pose(camera),
                          np.ascontiguousarray(position, dtype=float),
                          np.ascontiguousarray(angle, dtype=float),
                          np.ascontiguousarray(shape, dtype=np.intp), int(iterations))
+
+
+def _camera_pose(camera: CameraConfig) -> tuple[float, ...]:
+    """(c_x, c_y, cos a, sin a, a, f): the centre, the optical axis's direction a and the focal
+    length, as the kernels take them."""
+    cos_a, sin_a = camera.axis
+    return (float(camera.center[0]), float(camera.center[1]), float(cos_a), float(sin_a),
+            math.atan2(sin_a, cos_a), float(camera.focal_length))
 
 
 def newton_iterations(shapes: ShapeCatalog, camera: CameraConfig, box, tolerance: float) -> int:
@@ -169,26 +181,29 @@ def newton_iterations(shapes: ShapeCatalog, camera: CameraConfig, box, tolerance
 
 
 @njit(cache=True, parallel=ROWS_IN_PARALLEL)
-def _project_many(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                  iterations):
+def _project_many(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position, angle,
+                  shape, iterations):
     count = len(angle)
     u_low, u_high = np.empty(count), np.empty(count)
     in_front = np.empty(count, dtype=np.bool_)
     if count < PARALLEL_PROJECTIONS:
         for i in range(count):
-            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                         iterations, i, u_low, u_high, in_front)
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position,
+                         angle, shape, iterations, i, u_low, u_high, in_front)
     else:
         for i in prange(count):
-            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                         iterations, i, u_low, u_high, in_front)
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position,
+                         angle, shape, iterations, i, u_low, u_high, in_front)
     return u_low, u_high, in_front
 
 
 @njit(cache=True, inline="always")
-def _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                 iterations, i, u_low, u_high, in_front):
-    rx, ry = position[i, 0] - cx, position[i, 1] - cy
+def _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position, angle,
+                 shape, iterations, i, u_low, u_high, in_front):
+    # The body in the camera's frame: x along the optical axis, y along the screen axis (the
+    # axis turned +90 degrees); its angle relative to the axis. The rest is the +x camera's.
+    dx, dy = position[i, 0] - cx, position[i, 1] - cy
+    rx, ry = ax * dx + ay * dy, ax * dy - ay * dx
     k = shape[i]
     r = radius[k]
     in_front[i] = rx > r
@@ -201,7 +216,7 @@ def _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, 
     # tangent's (+) and the lower's (-). The two searches are stepped together: they are
     # independent chains of dependent evaluations, which the processor then overlaps
     # (a fifth faster than one after the other).
-    bearing = math.atan2(ry, rx) - angle[i]
+    bearing = math.atan2(ry, rx) - (angle[i] - axis)
     upper, lower = bearing + 0.5 * math.pi, bearing - 0.5 * math.pi
     start, cos_start = math.asin(ratio), math.sqrt(1.0 - ratio * ratio)
     du, su, cu = start, ratio, cos_start
@@ -358,8 +373,7 @@ def image_log_likelihood(shapes: ShapeCatalog, bodies, camera: CameraConfig,
                               floor)
     position, angle, shape = _pose_arrays(bodies)
     a, b = float(reading.u_min), float(reading.u_max)
-    return _weigh_images(*shapes.tables, shapes.radius, float(camera.center[0]),
-                         float(camera.center[1]), float(camera.focal_length),
+    return _weigh_images(*shapes.tables, shapes.radius, *_camera_pose(camera),
                          np.ascontiguousarray(position, dtype=float),
                          np.ascontiguousarray(angle, dtype=float),
                          np.ascontiguousarray(shape, dtype=np.intp), int(iterations), a, b,
@@ -382,21 +396,21 @@ def _on_screen(reading: CameraReading, camera: CameraConfig) -> bool:
 
 
 @njit(cache=True, parallel=ROWS_IN_PARALLEL)
-def _weigh_images(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                  iterations, a, b, sigma, floor, q):
+def _weigh_images(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position, angle,
+                  shape, iterations, a, b, sigma, floor, q):
     count = len(angle)
     u_low, u_high = np.empty(count), np.empty(count)
     in_front = np.empty(count, dtype=np.bool_)
     log_l = np.empty(count)
     if count < PARALLEL_PROJECTIONS:
         for i in range(count):
-            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                         iterations, i, u_low, u_high, in_front)
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position,
+                         angle, shape, iterations, i, u_low, u_high, in_front)
             log_l[i] = _log_on_screen(u_low[i], u_high[i], in_front[i], a, b, sigma, floor, q)
     else:
         for i in prange(count):
-            _project_one(h_flat, dh_flat, step, radius, cx, cy, focal, position, angle, shape,
-                         iterations, i, u_low, u_high, in_front)
+            _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position,
+                         angle, shape, iterations, i, u_low, u_high, in_front)
             log_l[i] = _log_on_screen(u_low[i], u_high[i], in_front[i], a, b, sigma, floor, q)
     return log_l
 

@@ -20,7 +20,7 @@ from planar_batting_ros.core.camera import (
     outlier_log_density,
     project,
 )
-from planar_batting_ros.core.config import CameraConfig
+from planar_batting_ros.core.config import CameraConfig, WorldConfig
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.errors import PlanarBattingError
@@ -28,7 +28,9 @@ from planar_batting_ros.errors import PlanarBattingError
 pytestmark = pytest.mark.filterwarnings("error")
 
 SHAPES = ShapeCatalog()
-CAMERA = CameraConfig()
+# The sensor and likelihood tests use the paper's camera (noise 0.1): its readings clip and swap
+# often enough to exercise every case.
+CAMERA = CameraConfig(noise_stddev=0.1)
 W = CAMERA.screen_half_width
 SIGMA = CAMERA.noise_stddev
 
@@ -39,12 +41,28 @@ def random_poses(rng, n, x=(-0.3, 8.5), y=(-5.0, 8.0)):
 
 
 def outline_bearings(position, angle, shape, camera=CAMERA):
-    """(N, K) bearings from the camera of every vertex of each body's dense outline."""
+    """(N, K) bearings, in the camera's frame (0 on its optical axis, positive towards its
+    screen axis), of every vertex of each body's dense outline."""
     c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
     body = SHAPES.outlines[shape]
-    wx = position[:, :1] + c * body[..., 0] - s * body[..., 1]
-    wy = position[:, 1:] + s * body[..., 0] + c * body[..., 1]
-    return np.arctan2(wy - camera.center[1], wx - camera.center[0])
+    wx = position[:, :1] + c * body[..., 0] - s * body[..., 1] - camera.center[0]
+    wy = position[:, 1:] + s * body[..., 0] + c * body[..., 1] - camera.center[1]
+    axis = np.asarray(camera.direction) / np.hypot(*camera.direction)
+    depth = axis[0] * wx + axis[1] * wy
+    across = axis[0] * wy - axis[1] * wx  # along the axis turned +90 degrees
+    return np.arctan2(across, depth)
+
+
+def random_camera(rng):
+    """A camera anywhere around the table, looking roughly at it, at any focal length."""
+    angle = rng.uniform(-np.pi, np.pi)
+    center = np.array([4.0, 1.5]) + 16.0 * np.array([np.cos(angle), np.sin(angle)])
+    look = angle + np.pi + rng.uniform(-0.3, 0.3)
+    return CameraConfig("random", tuple(center), (np.cos(look), np.sin(look)),
+                        rng.uniform(0.8, 2.0))
+
+
+CAMERAS = [*WorldConfig().cameras, *(random_camera(np.random.default_rng(s)) for s in range(4))]
 
 
 def reading(a, b):
@@ -58,16 +76,34 @@ INVISIBLE = CameraReading(False, math.nan, math.nan)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_projection_is_the_extent_of_the_dense_outline(seed):
+@pytest.mark.parametrize("camera", CAMERAS, ids=lambda c: f"{c.name}{c.center}")
+def test_projection_is_the_extent_of_the_dense_outline(seed, camera):
+    """For every camera of the world and cameras at random poses around the table."""
     rng = np.random.default_rng(seed)
     position, angle, shape = random_poses(rng, 1400)
-    u_low, u_high, in_front = project(SHAPES, (position, angle, shape), CAMERA)
+    u_low, u_high, in_front = project(SHAPES, (position, angle, shape), camera)
     assert in_front.all()
     for block in np.array_split(np.arange(len(angle)), 7):
-        u = CAMERA.focal_length * np.tan(outline_bearings(position[block], angle[block],
-                                                          shape[block]))
+        u = camera.focal_length * np.tan(outline_bearings(position[block], angle[block],
+                                                          shape[block], camera))
         np.testing.assert_allclose(u_low[block], u.min(axis=1), rtol=0, atol=1e-6)
         np.testing.assert_allclose(u_high[block], u.max(axis=1), rtol=0, atol=1e-6)
+
+
+def test_a_camera_turned_with_the_world_sees_the_same_images():
+    """Rotating the camera and the bodies together about any point changes no image."""
+    rng = np.random.default_rng(17)
+    position, angle, shape = random_poses(rng, 500)
+    turn = rng.uniform(-np.pi, np.pi)
+    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    for camera in WorldConfig().cameras:
+        turned = CameraConfig("turned", tuple(rotation @ np.asarray(camera.center)),
+                              tuple(rotation @ np.asarray(camera.direction)),
+                              camera.focal_length)
+        before = project(SHAPES, (position, angle, shape), camera)
+        after = project(SHAPES, (position @ rotation.T, angle + turn, shape), turned)
+        for a, b in zip(before[:2], after[:2]):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
 
 def test_a_large_set_projects_bit_for_bit_as_its_parts():
