@@ -1,7 +1,8 @@
 # The world of DESIGN §3: SI units, world frame at the bat joint, x right, y up.
 # Mirrors planar_batting_ros/core/config.py's defaults (test/core/test_config.py checks that
-# they agree); any key left out takes its default. Walls run clockwise: the table is on their
-# right. Angles in radians.
+# they agree); any key left out takes its default, and a list (walls, cameras) replaces the
+# default list whole. Walls run clockwise: the table is on their right. Angles in radians.
+# Numbers are finite (no .inf or .nan); write 1.0e-4, not 1e-4 (YAML 1.1 reads that as text).
 gravity: [0.0, -1.0]
 restitution: 0.95
 tangential_restitution: 0.75
@@ -27,7 +28,9 @@ goal:
   radius: 0.8
   deltas: [0.07, 0.08, 0.09, 0.1, 0.11, 0.12, 0.13, 0.14, 0.15]
 # Planar pinhole cameras: optical axis along `direction`, screen axis that turned +90 degrees,
-# screen u in [-screen_half_width, screen_half_width], endpoint noise in screen units.
+# screen u in [-screen_half_width, screen_half_width], endpoint noise in screen units. A camera
+# names at least name, center and direction; the name (letters, digits, underscores, a letter
+# first) is its topic's: camera/<name>/segment.
 cameras:
 - name: side
   center: [-8.0, 2.5]
