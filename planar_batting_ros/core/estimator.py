@@ -1,71 +1,77 @@
 r"""A particle filter over the object's shape and pose (paper §IV, DESIGN §5).
 
 Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
-:class:`~planar_batting_ros.core.state.BodyState`. One camera reading at a time,
-:meth:`ParticleFilter.update`:
+:class:`~planar_batting_ros.core.state.BodyState`, arranged in *pose hypotheses*: each
+hypothesis is one pose (x, y, phi and their rates) weighed with every shape of the catalog, so
+the set holds ``G = particle_count // S`` hypotheses of ``S`` particles, particle ``g S + k``
+having shape ``k`` (a Rao-Blackwellised shape). In flight a hypothesis's members fly alike (the
+centre of mass's flight does not depend on the shape), so their weights differ only by how well
+each outline explains the silhouettes: the shape posterior is a paired comparison on the same
+poses, not the Monte Carlo luck of poses drawn independently for each shape (which made the
+posterior carried by particle counts overconfident and wrong). At impacts the members part, as
+their outlines touch differently. One update, :meth:`ParticleFilter.update`, folds in the
+readings of every camera taken at one stamp:
 
 1. *Physical update* (Eq. (8)): the world's own :class:`Simulator` moves every particle with the
    bat's measured motion between the last stamp and this one (flight, wall and bat impacts), in
    steps of at most ``max_prediction_step``. The impact noise of Eq. (6) is the process noise:
    between impacts flight is deterministic.
-2. *Weighting* (Eq. (9)): the log-likelihood of the two noisy endpoints of the reading, with
-   "not visible" and clipped endpoints modelled exactly and a small outlier floor
-   (:func:`planar_batting_ros.core.camera.image_log_likelihood`, the likelihood of the
-   particles' projected images), added to log weights.
+2. *Weighting* (Eq. (9)): for each camera's reading, the log-likelihood of its two noisy
+   endpoints under that camera's model (its pose, focal length and noise; "not visible" and
+   clipped endpoints modelled exactly, with a small outlier floor,
+   :func:`planar_batting_ros.core.camera.image_log_likelihood`). Readings of several cameras
+   at one instant are independent given the state: their log-likelihoods add.
 3. *Summaries*: the best particle (highest weight *before* resampling), the weighted mean and the
    2x2 position covariance, the entropy of Eq. (11) corrected (DESIGN §3),
 
        H = 1 + log(2 pi) + 0.5 log det(Sigma + epsilon I),
 
-   the shape posterior and the effective sample size.
-4. *Resampling* (systematic by default) when the effective sample size falls below
-   ``resample_threshold * N``, then:
+   the shape posterior (each shape's total weight) and the effective sample size.
+4. *Resampling* of hypotheses (systematic by default) when their effective number, from the
+   hypotheses' total weights ``W_g``, falls below ``resample_threshold * G``. A drawn
+   hypothesis keeps its members and their weights within it, ``w_gk / W_g``: the shape's
+   evidence survives resampling (the expected weight of every particle is unchanged). Then:
 
-   - *roughening*: Gaussian jitter scaled to the set's spread, ``roughening * spread * N^(-1/6)``
-     per coordinate, with a floor per coordinate: flight is deterministic, so without it the set
-     collapses onto copies of a few particles and the entropy "converges" for the wrong reason;
-   - *shape switching*: each particle takes a random shape with ``shape_switch_probability``,
-     keeping its pose. A shape's share is otherwise the Monte Carlo luck of its own particles'
-     poses (after a bounce, whichever particle flew nearest the truth carries its shape up);
-     a switched copy tries another shape with a pose the readings support, a cheap stand-in
-     for shapes that share their pose hypotheses. The default 0.2 was chosen on the shape
-     posterior's log score (``experiments/estimation.py``, seeds 100-119): at N = 2,000 0.002
-     scored -3.3 bits against the uniform prior, 0.05 +0.09, 0.1 +0.29, 0.2 +0.13, 0.5 +0.06;
-     at N = 200 0.1 -0.99, 0.2 -0.33, 0.5 -0.04;
-   - *recovery* (augmented MCL): short- and long-term averages of the mean likelihood,
-     ``w_fast`` and ``w_slow``; when ``w_fast`` falls well below ``w_slow`` (the set no longer
-     explains the readings: after a drain and re-serve, or a kidnap), a fraction
-     ``1 - w_fast / (recovery_ratio w_slow)`` (at most ``max_injection``) of the set is
-     replaced by fresh particles drawn *consistent with the current reading*: on the ray of the
-     silhouette's centre, at any range on the table, any shape, angle and a bounded velocity.
-     The same draw seeds the first frames, where a uniform prior has no particle near the
-     truth.
+   - *roughening* (:mod:`~planar_batting_ros.core.roughening`): Gaussian jitter shaped like the
+     set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
+     in six dimensions) and a floor per coordinate, one draw per hypothesis (its members stay
+     together): flight is deterministic, so without it the set collapses onto copies of a few
+     hypotheses and the entropy "converges" for the wrong reason;
+   - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
+     likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
+     below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
+     re-serve, or a kidnap), a fraction ``1 - w_fast / (recovery_ratio w_slow)`` (at most
+     ``max_injection``) of the hypotheses is replaced by fresh ones drawn *consistent with the
+     current readings* (:meth:`ParticleFilter.draw_from_readings`: where two cameras see the
+     object, at the crossing of their silhouettes' central rays; with one, anywhere on its ray
+     over the table). Tracking each camera alone keeps a camera that stops or comes back from
+     looking like a lost object. The same draw seeds the first frames, where a uniform prior
+     has no hypothesis near the truth.
 
 Bad data: a reading that is NaN, infinite, out of the screen's range or inverted is rejected and
-counted (the particles are only predicted); a stamp not after the last one is dropped and
-counted; a gap of any length is bridged by prediction; a missing frame is just a longer gap.
+counted (it adds nothing); a stamp not after the last one is dropped and counted; a gap of any
+length is bridged by prediction; a missing frame or camera is just information not received.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
-from planar_batting_ros.core.config import WorldConfig, require
+from planar_batting_ros.core.config import CameraConfig, WorldConfig, require
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
-from planar_batting_ros.core.resampling import (
-    SCHEMES,
-    normalized_weights,
-)
-from planar_batting_ros.core.roughening import roughen
-from planar_batting_ros.core.sampling import draw_clear, sample_free_space
+from planar_batting_ros.core.resampling import SCHEMES
+from planar_batting_ros.core.roughening import DIMENSIONS, roughen, weighted_state_covariance
+from planar_batting_ros.core.sampling import MAX_REDRAWS
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.errors import PlanarBattingError
 
 # Largest error of the particles' images the likelihood accepts, per unit of endpoint noise.
 # A bias d on both endpoints costs the true hypothesis d^2 / sigma^2 nats a frame on average,
@@ -73,29 +79,42 @@ from planar_batting_ros.core.state import BodyState
 # smooth in the pose, so it shifts neighbouring hypotheses alike. Each Newton step of the
 # projection it saves is about 0.7 ms an update at N = 20,000.
 IMAGE_TOLERANCE = 0.02
-# Rounds of re-drawing a fresh particle's bearing and range until it is on the table; a
-# reading whose rays barely cross the table leaves the rest to draw_clear's rejection.
+# Rounds of re-drawing a fresh hypothesis's ray depth until it is on the table; a reading whose
+# ray barely crosses the table leaves the rest to the overlap check's rejection.
 ON_TABLE_ROUNDS = 20
 # Regularises Sigma in Eq. (11) so a collapsed set gives a finite entropy [m^2].
 ENTROPY_EPSILON = 1e-6
+# How far the centre of a silhouette can be from the image of the centre of mass, as a distance
+# across the line of sight [m]: the egg's centre of mass is 0.06 m off its outline's middle.
+# Fresh hypotheses spread their rays by it, besides the readings' noise.
+SILHOUETTE_OFFSET = 0.06
+# Two rays crossing at less than this angle fix the range poorly: a fresh hypothesis is then
+# drawn along one camera's ray [rad].
+MIN_CROSSING = 0.2
+# Fresh hypotheses take their velocity from a fit of a free flight (gravity known) to the
+# crossings of the cameras' central rays over the last TRACK_WINDOW seconds, when at least
+# TRACK_FRAMES frames had one; the fit's standard error, floored at TRACK_VELOCITY_FLOOR,
+# spreads them. A bounce within the window shows in the fit's residuals, which widen it.
+TRACK_WINDOW = 0.3  # [s]
+TRACK_FRAMES = 6
+TRACK_VELOCITY_FLOOR = 0.05  # [m/s]
 
 
 # Each numeric parameter: (description with units, lowest, highest allowed value). The node
 # declares its ROS parameters from this table, so the descriptors and validate() agree.
 PARAMETERS = {
-    "particle_count": ("particles in the set", 10, 1_000_000),
+    "particle_count": ("particles in the set: particle_count // 7 poses, each with every shape",
+                       7, 1_000_000),
     "process_noise_stddev": ("Eq. (6) impulse noise as process noise [N s]", 0.0, 1.0),
-    "measurement_noise_stddev": ("endpoint noise in the likelihood [screen units]", 1e-6, 10.0),
     "likelihood_floor": ("weight of the outlier reading model", 0.0, 0.5),
-    "resample_threshold": ("resample when ESS < threshold * N", 0.01, 1.0),
-    "roughening": ("roughening jitter per unit of the set's spread * N^(-1/6)", 0.0, 10.0),
-    "shape_switch_probability": ("chance per resampled particle of a random shape",
-                                 0.0, 1.0),
+    "resample_threshold": ("resample when ESS < threshold * poses", 0.01, 1.0),
+    "roughening": ("roughening bandwidth per unit of the set's spread * poses^(-1/10)",
+                   0.0, 10.0),
     "recovery_slow_rate": ("alpha_slow of the long-term likelihood average", 1e-6, 1.0),
     "recovery_fast_rate": ("alpha_fast of the short-term likelihood average", 1e-6, 1.0),
     "recovery_ratio": ("inject fresh particles when w_fast < ratio * w_slow", 0.01, 1.0),
     "max_injection": ("largest fraction of the set drawn fresh in one update", 0.0, 1.0),
-    "initial_injection": ("fraction drawn from the reading in the first frames", 0.0, 1.0),
+    "initial_injection": ("fraction drawn from the readings in the first frames", 0.0, 1.0),
     "initial_frames": ("frames that seed the set from the readings", 0, 10_000),
     "prior_speed": ("velocity components of fresh particles in [-s, s] [m/s]", 0.0, 20.0),
     "prior_spin": ("spins of fresh particles in [-w, w] [rad/s]", 0.0, 50.0),
@@ -106,27 +125,25 @@ PARAMETERS = {
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """The filter's parameters; defaults here, mirrored by ``config/estimator.yaml``."""
+    """The filter's parameters; defaults here, mirrored by ``config/estimator.yaml``. The
+    cameras' models (pose, noise) are the world's."""
 
     particle_count: int = 2000
     # Eq. (6) sigma used as process noise at impacts [N s]; the world's by default.
     process_noise_stddev: float = 1e-4
-    # Endpoint noise assumed by the likelihood [screen units]; the camera's by default.
-    measurement_noise_stddev: float = 0.1
     likelihood_floor: float = 1e-3
-    resample_threshold: float = 0.5  # resample when ESS < threshold * N
+    resample_threshold: float = 0.5  # resample when ESS < threshold * poses
     resampling: str = "systematic"
-    roughening: float = 0.2
+    roughening: float = 0.6
     # Per-coordinate floors of the roughening jitter: x, y [m], phi [rad], vx, vy [m/s], omega.
     roughening_floor: tuple[float, ...] = (1e-3, 1e-3, 5e-3, 2e-3, 2e-3, 1e-2)
-    shape_switch_probability: float = 0.2  # chosen on the log score: see the docstring
     recovery_slow_rate: float = 0.01  # alpha_slow of augmented MCL, per update
     recovery_fast_rate: float = 0.1  # alpha_fast
     # Inject only once w_fast < recovery_ratio * w_slow: single readings are noisy, and plain
     # augmented MCL (ratio 1) would inject after every unlucky frame.
     recovery_ratio: float = 0.5
     max_injection: float = 0.3  # largest fraction of the set replaced in one update
-    initial_injection: float = 0.5  # fraction drawn from the reading in the first frames
+    initial_injection: float = 0.5  # fraction drawn from the readings in the first frames
     initial_frames: int = 10
     prior_speed: float = 1.0  # velocity components of fresh particles in [-s, s] [m/s]
     prior_spin: float = 2.0  # spins of fresh particles in [-w, w] [rad/s]
@@ -167,25 +184,38 @@ class Belief:
     position_covariance: np.ndarray  # (2, 2) [m^2]
     entropy: float  # Eq. (11) corrected [nat]
     shape_probability: np.ndarray  # (S,)
-    effective_sample_size: float  # before resampling [particles]
+    effective_sample_size: float  # of the particles' weights, before resampling [particles]
     particle_count: int
     rejected_count: int  # readings rejected so far
     dropped_count: int  # out-of-order stamps dropped so far
     injected: int = 0  # particles drawn fresh in this update
     resampled: bool = False
-    measured: bool = True  # False when this update only predicted
+    measured: bool = True  # False when this update weighed no reading
 
 
 @dataclass
 class _Recovery:
+    """Augmented MCL's likelihood averages for one camera."""
+
     slow: float = 0.0
     fast: float = 0.0
-    frames: int = 0
     initialised: bool = field(default=False)
+
+    def deficit(self, mean_likelihood: float, config: EstimatorConfig) -> float:
+        """Fold in one mean likelihood; the fraction of the set to draw fresh."""
+        if not self.initialised:
+            self.slow = self.fast = mean_likelihood
+            self.initialised = True
+        self.slow += config.recovery_slow_rate * (mean_likelihood - self.slow)
+        self.fast += config.recovery_fast_rate * (mean_likelihood - self.fast)
+        if self.slow <= 0:
+            return 0.0
+        return min(config.max_injection,
+                   max(0.0, 1.0 - self.fast / (config.recovery_ratio * self.slow)))
 
 
 class ParticleFilter:
-    """Shape and pose tracking of the batted object, one camera reading at a time."""
+    """Shape and pose tracking of the batted object, one stamp of camera readings at a time."""
 
     def __init__(self, config: EstimatorConfig, world: WorldConfig, simulator: Simulator,
                  rng: np.random.Generator):
@@ -194,74 +224,94 @@ class ParticleFilter:
         self.simulator = simulator
         self.shapes = simulator.shapes
         self.rng = rng
-        self.camera = _camera_with_noise(world, config.measurement_noise_stddev)
-        self.projection_iterations = camera_model.newton_iterations(
-            self.shapes, self.camera, world.table_box(),
-            IMAGE_TOLERANCE * config.measurement_noise_stddev)
+        self.cameras: tuple[CameraConfig, ...] = world.cameras
+        for camera in self.cameras:
+            if not camera.noise_stddev > 0:
+                raise PlanarBattingError(f"camera {camera.name!r}: the filter needs its "
+                                         f"noise_stddev > 0, got {camera.noise_stddev!r}")
+        self.shape_count = len(self.shapes)
+        self.pose_count = max(1, config.particle_count // self.shape_count)
+        self.projection_iterations = [camera_model.newton_iterations(
+            self.shapes, camera, world.table_box(), IMAGE_TOLERANCE * camera.noise_stddev)
+            for camera in self.cameras]
         self._resample = SCHEMES[config.resampling]
         self.particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None
         self.rejected_count = 0
         self.dropped_count = 0
-        self._recovery = _Recovery()
+        self.frames = 0
+        self._recovery = [_Recovery() for _ in self.cameras]
+        self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
 
     # -- lifecycle --------------------------------------------------------------------------
 
     def initialize(self, stamp: float, bat_angle: float) -> None:
-        """Particles uniform over the table's free space, all shapes, bounded velocities."""
-        n = self.config.particle_count
-        self.particles = sample_free_space(self.simulator, n, bat_angle, self.rng,
-                                           self.config.prior_speed, self.config.prior_spin)
+        """Pose hypotheses uniform over the table's free space (every shape fitting there),
+        each with every shape, bounded velocities."""
+        self.particles = self._draw_hypotheses(self.pose_count, bat_angle, self._uniform_poses)
+        n = len(self.particles)
         self.log_weights = np.full(n, -math.log(n))
         self.time = stamp
-        self._recovery = _Recovery()
+        self.frames = 0
+        self._recovery = [_Recovery() for _ in self.cameras]
 
     @property
     def weights(self) -> np.ndarray:
-        return normalized_weights(self.log_weights)
+        return np.exp(self.log_weights)
 
     # -- one update -------------------------------------------------------------------------
 
-    def update(self, reading: CameraReading | None, stamp: float, track: JointTrack
+    def update(self, readings: Sequence[CameraReading | None], stamp: float, track: JointTrack
                ) -> Belief | None:
-        """Fold in one camera reading taken at ``stamp`` [s]; ``None`` reading: predict only.
+        """Fold in the readings taken at ``stamp`` [s], one per camera of the world in its
+        order (``None``: that camera's reading did not come; all ``None``: predict only).
 
         Returns the belief after the update, or ``None`` when the stamp was dropped (not after
         the previous one).
         """
+        if len(readings) != len(self.cameras):
+            raise PlanarBattingError(f"update needs {len(self.cameras)} readings (one per "
+                                     f"camera), got {len(readings)}")
         if self.particles is None:
             self.initialize(stamp, track.state_at(stamp)[0])
         elif not np.isfinite(stamp) or stamp <= self.time:
             self.dropped_count += 1
             return None
         self._predict(stamp, track)
-        valid = reading is not None and self._valid(reading)
-        if reading is not None and not valid:
-            self.rejected_count += 1
+        valid = [k for k, reading in enumerate(readings)
+                 if reading is not None and self._valid(k, reading)]
+        self.rejected_count += sum(r is not None for r in readings) - len(valid)
         if not valid:
             return self._summarise(stamp, measured=False)
-        log_likelihood = self._log_likelihood(reading)
-        if not np.isfinite(log_likelihood.max()):
-            # Impossible under every particle (only without a likelihood floor): a reading
-            # that would wipe the set out is treated as bad data.
-            self.rejected_count += 1
+        self.frames += 1
+        self._track.add(stamp, self._central_crossing(readings))
+        # Log weights are kept normalised, so exp(log w + log p_k) sums to camera k's mean
+        # likelihood of its reading under the set, which recovery follows.
+        posterior = self.log_weights.copy()
+        fraction = self.config.initial_injection if self.frames <= self.config.initial_frames \
+            else 0.0
+        for k in valid:
+            log_likelihood = self._log_likelihood(k, readings[k])
+            camera_evidence = _log_sum_exp(self.log_weights + log_likelihood)
+            fraction = max(fraction, self._recovery[k].deficit(math.exp(camera_evidence),
+                                                                self.config))
+            posterior += log_likelihood
+        log_evidence = _log_sum_exp(posterior)
+        if not np.isfinite(log_evidence):
+            # Impossible under every particle (only without a likelihood floor): readings
+            # that would wipe the set out are treated as bad data.
+            self.rejected_count += len(valid)
             return self._summarise(stamp, measured=False)
-        # Log weights are kept normalised, so one exponentiation gives the posterior weights
-        # and the set's mean likelihood of the reading, sum_i w_i p(reading | i), with them.
-        posterior = self.log_weights + log_likelihood
-        top = posterior.max()
-        weights = np.exp(posterior - top)
-        total = weights.sum()
-        log_evidence = top + math.log(total)
-        injected = self._track_recovery(log_evidence)
         self.log_weights = posterior - log_evidence
-        weights /= total
+        weights = np.exp(self.log_weights)
         belief = self._summarise(stamp, weights=weights)
-        if injected or belief.effective_sample_size < self.config.resample_threshold * len(
-                weights):
-            self._resample_set(weights, injected, reading, track.state_at(stamp)[0])
-            belief.resampled, belief.injected = True, injected
+        injected = int(round(fraction * self.pose_count))
+        pose_weights = weights.reshape(self.pose_count, self.shape_count).sum(axis=1)
+        if injected or 1.0 / np.sum(pose_weights ** 2) < (
+                self.config.resample_threshold * self.pose_count):
+            self._resample_set(pose_weights, injected, readings, track.state_at(stamp)[0])
+            belief.resampled, belief.injected = True, injected * self.shape_count
         return belief
 
     def _predict(self, stamp: float, track: JointTrack) -> None:
@@ -270,17 +320,17 @@ class ParticleFilter:
                                     self.config.process_noise_stddev)
         self.time = max(self.time, stamp)
 
-    def _valid(self, reading: CameraReading) -> bool:
-        w = self.camera.screen_half_width
+    def _valid(self, camera: int, reading: CameraReading) -> bool:
+        w = self.cameras[camera].screen_half_width
         if not bool(reading.visible):
             return True
         a, b = float(reading.u_min), float(reading.u_max)
         return bool(np.isfinite(a) and np.isfinite(b) and -w <= a <= b <= w)
 
-    def _log_likelihood(self, reading: CameraReading) -> np.ndarray:
-        return camera_model.image_log_likelihood(self.shapes, self.particles, self.camera,
-                                                 reading, self.config.likelihood_floor,
-                                                 self.projection_iterations)
+    def _log_likelihood(self, camera: int, reading: CameraReading) -> np.ndarray:
+        return camera_model.image_log_likelihood(
+            self.shapes, self.particles, self.cameras[camera], reading,
+            self.config.likelihood_floor, self.projection_iterations[camera])
 
     # -- summaries --------------------------------------------------------------------------
 
@@ -290,7 +340,7 @@ class ParticleFilter:
         best = int(np.argmax(weights))
         moments, covariance, shape_probability, ess = weighted_moments(
             weights, p.position, p.angle, p.velocity, p.angular_velocity, p.shape,
-            len(self.shapes))
+            self.shape_count)
         mean = np.append(moments, np.argmax(shape_probability))
         return Belief(stamp, p.take([best]), mean, covariance, gaussian_entropy(covariance),
                       shape_probability, ess, len(weights),
@@ -298,120 +348,248 @@ class ParticleFilter:
 
     # -- resampling, roughening, recovery ---------------------------------------------------
 
-    def _track_recovery(self, log_mean_likelihood: float) -> int:
-        """Update the likelihood averages with the set's weighted mean likelihood of the reading
-        (its log); return how many particles to draw fresh."""
-        cfg, rec = self.config, self._recovery
-        mean_likelihood = math.exp(log_mean_likelihood)
-        rec.frames += 1
-        if not rec.initialised:
-            rec.slow = rec.fast = mean_likelihood
-            rec.initialised = True
-        rec.slow += cfg.recovery_slow_rate * (mean_likelihood - rec.slow)
-        rec.fast += cfg.recovery_fast_rate * (mean_likelihood - rec.fast)
-        fraction = 0.0
-        if rec.slow > 0:
-            fraction = min(cfg.max_injection,
-                           max(0.0, 1.0 - rec.fast / (cfg.recovery_ratio * rec.slow)))
-        if rec.frames <= cfg.initial_frames:
-            fraction = max(fraction, cfg.initial_injection)
-        return int(round(fraction * cfg.particle_count))
-
-    def _resample_set(self, weights, injected: int, reading: CameraReading,
-                      bat_angle: float) -> None:
-        n = len(weights)
-        kept = self.particles.take(self._resample(weights, n - injected, self.rng))
-        self._roughen(kept)
-        self._switch_shapes(kept, bat_angle)
+    def _resample_set(self, pose_weights, injected: int, readings, bat_angle: float) -> None:
+        """Draw hypotheses by their total weights, keeping their members' weights within them;
+        roughen them; replace ``injected`` hypotheses by fresh ones from the readings."""
+        g, s = self.pose_count, self.shape_count
+        chosen = self._resample(pose_weights / pose_weights.sum(), g - injected, self.rng)
+        rows = (chosen[:, None] * s + np.arange(s)).ravel()
+        covariance = weighted_state_covariance(self.particles, np.exp(self.log_weights))
+        kept = self.particles.take(rows)
+        within = (self.log_weights.reshape(g, s)
+                  - np.log(pose_weights)[:, None])[chosen].ravel()
+        self._roughen(kept, covariance)
         if injected:
-            fresh = self.draw_from_reading(reading, injected, bat_angle)
+            fresh = self.draw_from_readings(readings, injected, bat_angle)
             kept = BodyState(*(np.concatenate([getattr(kept, f), getattr(fresh, f)])
                                for f in ("position", "angle", "velocity", "angular_velocity",
                                          "shape")))
+            within = np.concatenate([within, np.full(injected * s, -math.log(s))])
         self.particles = kept
-        self.log_weights = np.full(n, -math.log(n))
+        self.log_weights = within - math.log(g)
 
-    def _roughen(self, particles: BodyState) -> None:
-        n = len(particles)
-        if n < 2 or self.config.roughening == 0:
+    def _roughen(self, particles: BodyState, covariance: np.ndarray) -> None:
+        """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``."""
+        if self.config.roughening == 0:
             return
-        roughen(particles, self.config.roughening * n ** (-1.0 / 6.0),
-                np.asarray(self.config.roughening_floor, dtype=float), self.rng)
+        scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
+        roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
+                self.rng, group=self.shape_count)
 
-    def _switch_shapes(self, particles: BodyState, bat_angle: float) -> None:
-        switch = np.flatnonzero(self.rng.random(len(particles))
-                                < self.config.shape_switch_probability)
-        if not len(switch):
-            return
-        old = particles.shape[switch]
-        particles.shape[switch] = self.rng.integers(0, len(self.shapes), len(switch))
-        # A shape that does not fit where the old one was (against a wall or the bat) would
-        # start inside it: such a particle keeps its shape.
-        overlap = self.simulator.overlapping(particles.take(switch), bat_angle)
-        particles.shape[switch[overlap]] = old[overlap]
+    # -- drawing hypotheses -----------------------------------------------------------------
 
-    def draw_from_reading(self, reading: CameraReading, count: int, bat_angle: float
-                          ) -> BodyState:
-        """Fresh particles consistent with a reading: on the ray of its silhouette's centre.
+    def _draw_hypotheses(self, count: int, bat_angle: float, draw_poses) -> BodyState:
+        """``count`` hypotheses from ``draw_poses(n) -> BodyState`` (n poses, shapes ignored),
+        each weighed with every shape; a pose at which any shape would overlap a wall or the
+        bat is drawn again (so near the walls the prior is a little thinner than uniform)."""
+        s = self.shape_count
+        hypotheses = self._with_every_shape(draw_poses(count))
+        redo = np.arange(count)
+        for _ in range(MAX_REDRAWS):
+            rows = (redo[:, None] * s + np.arange(s)).ravel()
+            overlap = self.simulator.overlapping(hypotheses.take(rows), bat_angle)
+            redo = redo[overlap.reshape(-1, s).any(axis=1)]
+            if not len(redo):
+                return hypotheses
+            rows = (redo[:, None] * s + np.arange(s)).ravel()
+            hypotheses.put(rows, self._with_every_shape(draw_poses(len(redo))))
+        raise PlanarBattingError("could not place pose hypotheses clear of the walls and bat")
 
-        The bearing is the reading's centre plus its noise; the range is uniform over the
-        stretch of that ray inside the table (the width fixes the range only poorly, with
-        sigma on each endpoint); shape, angle and velocity come from the prior. A reading that
-        shows nothing (not visible) gives draws from the whole free space.
+    def _with_every_shape(self, poses: BodyState) -> BodyState:
+        s = self.shape_count
+        return BodyState(np.repeat(poses.position, s, axis=0), np.repeat(poses.angle, s),
+                         np.repeat(poses.velocity, s, axis=0),
+                         np.repeat(poses.angular_velocity, s), np.tile(np.arange(s),
+                                                                       len(poses)))
+
+    def _uniform_poses(self, n: int) -> BodyState:
+        x_lo, x_hi, y_lo, y_hi = self.world.table_box()
+        return self._poses(self.rng.uniform(x_lo, x_hi, n), self.rng.uniform(y_lo, y_hi, n))
+
+    def _poses(self, x, y, velocity=None) -> BodyState:
+        """Poses at (x, y) with angle and spin from the prior; the velocity ``(mean (2,),
+        stddev)`` of a fitted flight, or from the prior."""
+        cfg, n = self.config, len(x)
+        if velocity is None:
+            vx, vy = (self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n) for _ in "xy")
+        else:
+            mean, stddev = velocity
+            vx, vy = (mean[i] + stddev * self.rng.standard_normal(n) for i in range(2))
+        return BodyState.from_arrays(x, y, self.rng.uniform(-math.pi, math.pi, n), vx, vy,
+                                     self.rng.uniform(-cfg.prior_spin, cfg.prior_spin, n), 0)
+
+    def _central_crossing(self, readings) -> np.ndarray | None:
+        """(2,) where the central rays of the first two cameras that see the object on their
+        screens cross well, or None."""
+        seen = [k for k, r in enumerate(readings) if r is not None and bool(r.visible)
+                and self._valid(k, r)]
+        if len(seen) < 2:
+            return None
+        first, second = seen[:2]
+        point, ok = cross_rays(
+            self.cameras[first], np.array([_centre(readings[first])]),
+            self.cameras[second], np.array([_centre(readings[second])]))
+        return point[0] if ok[0] else None
+
+    def draw_from_readings(self, readings: Sequence[CameraReading | None], count: int,
+                           bat_angle: float) -> BodyState:
+        """``count`` fresh hypotheses (each with every shape) consistent with the readings.
+
+        Each visible reading's silhouette centre gives a ray; its bearing is drawn about the
+        centre with the reading's noise and :data:`SILHOUETTE_OFFSET`. Where two cameras see
+        the object and their rays cross at :data:`MIN_CROSSING` or more, a hypothesis is at
+        the crossing of two drawn rays: the position is fixed to about the cameras' precision.
+        With one such camera it is uniform along the stretch of its ray on the table. With
+        none, anywhere on the table. Angle, velocity and spin come from the prior.
         """
-        cfg, cam = self.config, self.camera
-        if not bool(reading.visible):
-            return sample_free_space(self.simulator, count, bat_angle, self.rng,
-                                     cfg.prior_speed, cfg.prior_spin)
-        centre = 0.5 * (float(reading.u_min) + float(reading.u_max))
-        spread = cam.noise_stddev / math.sqrt(2.0)
+        seen = [k for k, r in enumerate(readings) if r is not None and bool(r.visible)
+                and self._valid(k, r)]
         box = self.world.table_box()
-        shapes = len(self.shapes)
+        if not seen:
+            return self._draw_hypotheses(count, bat_angle, self._uniform_poses)
+
+        velocity = self._track.velocity(self.time)
+        if velocity is not None and velocity[1] > self.config.prior_speed:
+            velocity = None
 
         def draw(n: int) -> BodyState:
-            u, x = draw_on_rays(centre, spread, n, cam, box, self.rng)
-            return BodyState.from_arrays(
-                x, _ray_height(cam, u, x),
-                self.rng.uniform(-math.pi, math.pi, n),
-                self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
-                self.rng.uniform(-cfg.prior_speed, cfg.prior_speed, n),
-                self.rng.uniform(-cfg.prior_spin, cfg.prior_spin, n),
-                self.rng.integers(0, shapes, n))
+            rays = [self._draw_rays(k, readings[k], n) for k in seen[:2]]
+            x, y = on_ray(self.cameras[seen[0]], *rays[0], box, self.rng)
+            if len(rays) == 2:
+                crossing, ok = cross_rays(self.cameras[seen[0]], rays[0][0],
+                                          self.cameras[seen[1]], rays[1][0])
+                x, y = np.where(ok, crossing[:, 0], x), np.where(ok, crossing[:, 1], y)
+            return self._poses(x, y, velocity)
 
-        return draw_clear(self.simulator, count, bat_angle, draw)
+        return self._draw_hypotheses(count, bat_angle, draw)
+
+    def _draw_rays(self, k: int, reading: CameraReading, n: int):
+        """Screen coordinates of ``n`` rays about the silhouette's centre in camera ``k``, and
+        the spread they were drawn with (noise of the centre, and the silhouette's offset at
+        the nearest depth on the table)."""
+        camera = self.cameras[k]
+        centre = _centre(reading)
+        width = max(float(reading.u_max) - float(reading.u_min), 1e-3)
+        # The silhouette's width says the depth within the factor the shapes' widths allow;
+        # the narrowest width gives the nearest depth, where the offset looks largest.
+        depth = camera.focal_length * float(np.min(self.shapes.min_width)) / width
+        spread = math.hypot(camera.noise_stddev / math.sqrt(2.0),
+                            camera.focal_length * SILHOUETTE_OFFSET / depth)
+        return centre + spread * self.rng.standard_normal(n), spread
 
 
-def draw_on_rays(centre: float, spread: float, count: int, camera, box,
-                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Bearings and ranges of ``count`` points on the table seen near screen coordinate
-    ``centre``: the bearing ``u ~ N(centre, spread)``, the range ``x`` uniform over the table's
-    width, both re-drawn while the point ``(x, c_y + (x - c_x) u / f)`` is above or below the
-    table (``box``: x_low, x_high, y_low, y_high), for at most ON_TABLE_ROUNDS rounds. So a
-    bearing is weighted by the length of its ray's stretch on the table and the range is
-    uniform along that stretch. (The uniform prior over the table's area would also weight
-    each point by its distance from the camera; these draws only propose, and the readings
-    that follow weigh them.) Only these two arrays go round the rejection: re-drawing whole
-    states took a dozen rounds of seven.
+class CrossingTrack:
+    """Recent crossings of two cameras' central rays, and the velocity of the free flight
+    (gravity ``g`` known) that best fits them: per axis, the least-squares line through
+    ``p(t) - g (t - now)^2 / 2`` over the last TRACK_WINDOW seconds."""
 
-    Returns ``(u, x)``, (count,) each [screen units, m].
-    """
-    x_lo, x_hi, y_lo, y_hi = box
-    u, x = np.empty(count), np.empty(count)
-    redo = np.arange(count)
+    def __init__(self, gravity: np.ndarray):
+        self.gravity = gravity
+        self._stamps: list[float] = []
+        self._points: list[np.ndarray] = []
+
+    def add(self, stamp: float, point: np.ndarray | None) -> None:
+        if point is not None:
+            self._stamps.append(stamp)
+            self._points.append(point)
+        while self._stamps and self._stamps[0] < stamp - TRACK_WINDOW:
+            del self._stamps[0], self._points[0]
+
+    def velocity(self, now: float) -> tuple[np.ndarray, float] | None:
+        """(mean (2,) [m/s], stddev [m/s]) at ``now``, or None with too few crossings."""
+        if len(self._stamps) < TRACK_FRAMES:
+            return None
+        t = np.asarray(self._stamps) - now
+        points = np.asarray(self._points) - 0.5 * np.outer(t * t, self.gravity)
+        design = np.column_stack([np.ones_like(t), t])
+        coefficients, *_ = np.linalg.lstsq(design, points, rcond=None)
+        residual = points - design @ coefficients
+        dof = max(len(t) - 2, 1)
+        noise = math.sqrt(float(np.sum(residual ** 2)) / (2 * dof))
+        stddev = noise / math.sqrt(float(np.sum((t - t.mean()) ** 2)))
+        return coefficients[1], max(stddev, TRACK_VELOCITY_FLOOR)
+
+
+def _centre(reading: CameraReading) -> float:
+    return 0.5 * (float(reading.u_min) + float(reading.u_max))
+
+
+def on_ray(camera: CameraConfig, u: np.ndarray, spread: float, box,
+           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Points uniform in depth along the rays ``u`` of ``camera`` over the table (``box``: x_low,
+    x_high, y_low, y_high), re-drawing a ray whose stretch on the table is empty (its bearing
+    about its mean with ``spread``) for at most ON_TABLE_ROUNDS rounds. A ray's depth range on
+    the table is found in closed form (the slab method), so a bearing is weighted by the
+    length of its stretch there. (The uniform prior over the table's area would also weight
+    each point by its depth; these draws only propose, and the readings that follow weigh
+    them.) Returns (x, y), (count,) each [m]."""
+    u = np.array(u, dtype=float)
+    mean = float(np.mean(u)) if len(u) else 0.0
+    depth = np.full(len(u), np.nan)
+    redo = np.arange(len(u))
     for _ in range(ON_TABLE_ROUNDS):
-        u[redo] = centre + spread * rng.standard_normal(len(redo))
-        x[redo] = rng.uniform(x_lo, x_hi, len(redo))
-        y = _ray_height(camera, u[redo], x[redo])
-        redo = redo[(y < y_lo) | (y > y_hi)]
+        low, high = ray_depths_in_box(camera, u[redo], box)
+        ok = high > low
+        depth[redo[ok]] = rng.uniform(low[ok], high[ok])
+        redo = redo[~ok]
         if not len(redo):
             break
-    return u, x
+        u[redo] = mean + spread * rng.standard_normal(len(redo))
+    if len(redo):  # rays that never cross the table: their points are wherever they fall
+        depth[redo] = rng.uniform(1.0, 20.0, len(redo))
+    return ray_point(camera, u, depth)
 
 
-def _ray_height(camera, u, x):
-    """y at range x of the camera ray of screen coordinate u."""
-    return camera.center[1] + (x - camera.center[0]) * u / camera.focal_length
+def ray_point(camera: CameraConfig, u, depth):
+    """World (x, y) of the point at ``depth`` along the optical axis on the ray of screen
+    coordinate ``u``."""
+    ax, ay = camera.axis
+    across = depth * np.asarray(u) / camera.focal_length
+    return (camera.center[0] + depth * ax - across * ay,
+            camera.center[1] + depth * ay + across * ax)
 
 
-def _camera_with_noise(world: WorldConfig, stddev: float):
-    return replace(world.camera, noise_stddev=stddev)
+def ray_depths_in_box(camera: CameraConfig, u: np.ndarray, box):
+    """(low, high) depths along the optical axis between which the rays ``u`` are inside the
+    box (high <= low: never); the slab method on the ray ``c + depth (a + u/f a_perp)``."""
+    ax, ay = camera.axis
+    scale = np.asarray(u) / camera.focal_length
+    direction = (ax - scale * ay, ay + scale * ax)
+    low, high = np.full(len(scale), 1e-6), np.full(len(scale), np.inf)
+    for d, c, lo, hi in ((direction[0], camera.center[0], box[0], box[1]),
+                         (direction[1], camera.center[1], box[2], box[3])):
+        d = np.broadcast_to(d, scale.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (lo - c) / d, (hi - c) / d
+        parallel = np.abs(d) < 1e-12
+        inside = (lo <= c) & (c <= hi)
+        t_low = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+        t_high = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+        low, high = np.maximum(low, t_low), np.minimum(high, t_high)
+    return low, high
+
+
+def cross_rays(first: CameraConfig, u1: np.ndarray, second: CameraConfig, u2: np.ndarray):
+    """Where the rays ``u1`` of ``first`` and ``u2`` of ``second`` cross: (N, 2) points, and
+    (N,) bool where they cross in front of both cameras at MIN_CROSSING or more."""
+    def direction(camera, u):
+        ax, ay = camera.axis
+        scale = np.asarray(u) / camera.focal_length
+        d = np.stack([ax - scale * ay, ay + scale * ax], axis=1)
+        return d / np.hypot(d[:, 0], d[:, 1])[:, None]
+
+    d1, d2 = direction(first, u1), direction(second, u2)
+    gap = np.subtract(second.center, first.center)
+    det = d1[:, 0] * -d2[:, 1] + d2[:, 0] * d1[:, 1]
+    safe = np.where(np.abs(det) > 1e-12, det, 1.0)
+    t1 = (gap[0] * -d2[:, 1] + d2[:, 0] * gap[1]) / safe
+    t2 = (d1[:, 0] * gap[1] - d1[:, 1] * gap[0]) / safe
+    ok = (np.abs(det) >= math.sin(MIN_CROSSING)) & (t1 > 0) & (t2 > 0)
+    return np.asarray(first.center) + t1[:, None] * d1, ok
+
+
+def _log_sum_exp(values: np.ndarray) -> float:
+    top = float(values.max())
+    if not np.isfinite(top):
+        return top
+    return top + math.log(float(np.exp(values - top).sum()))

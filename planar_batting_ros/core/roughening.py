@@ -1,74 +1,71 @@
-"""Roughening of a resampled particle set: Gaussian jitter scaled to the set's spread.
+"""Roughening of a resampled particle set: jitter shaped like the set's weighted covariance.
 
 Flight is deterministic, so copies made by resampling would stay copies; the jitter keeps the
-set diverse. Each coordinate (x, y, phi, vx, vy, omega) gets independent noise of standard
-deviation ``max(scale * spread, floor)``, the spread being the set's standard deviation in that
-coordinate (the angle's over its offsets from the first particle's, wrapped to a half turn
-either side, so that a set straddling +-pi is not taken for a wide one).
+set diverse (a regularised particle filter, Musso, Oudjane and Le Gland 2001). It is drawn from
 
-At N = 20,000 this ran 7 ms as numpy passes (the strided standard deviations, the angles'
-complex exponentials, the jitter added column by column), as long as a whole update; compiled,
-two passes over the set take a fraction of a millisecond, and the normal draws (from the
-filter's seeded generator, 1.5 ms) are most of what is left.
+    N(0, scale^2 Sigma + diag(floor^2)),
+
+``Sigma`` the weighted covariance of the set's 6-D states (x, y, phi, vx, vy, omega; the angle
+as offsets about its circular mean, wrapped to a half turn either side, so that a set straddling
++-pi is not taken for a wide one) before resampling. Shaped by the whole covariance, the jitter
+keeps the correlations a tracked flight builds up between position and velocity: jitter drawn
+per coordinate moved a particle's position without the velocity that goes with it, and with a
+sharp camera such particles were all rejected, so the set could not move to follow a posterior
+it had left (with two cameras of noise 0.01, sets collapsed 0.1-0.2 m off the truth and stayed
+there). The floors keep a collapsed set from freezing.
+
+``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes Silverman's
+rule for a Gaussian kernel in d = 6 dimensions, ``scale = roughening * M^(-1/(d+4))`` over M
+hypotheses.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from numba import njit
 
 from planar_batting_ros.core.state import BodyState
 
+DIMENSIONS = 6
 
-def roughen(particles: BodyState, scale: float, floor: np.ndarray,
-            rng: np.random.Generator) -> None:
-    """Jitter ``particles`` in place (see the module docstring); ``floor`` (6,) per coordinate."""
-    if len(particles) < 2:
+
+def weighted_state_covariance(particles: BodyState, weights: np.ndarray) -> np.ndarray:
+    """(6, 6) weighted covariance of (x, y, phi, vx, vy, omega), the angle circular.
+
+    ``weights`` (N,) sum to one.
+    """
+    mean_angle = np.angle(np.sum(weights * np.exp(1j * particles.angle)))
+    offsets = np.angle(np.exp(1j * (particles.angle - mean_angle)))
+    states = np.column_stack([particles.position, offsets, particles.velocity,
+                              particles.angular_velocity])
+    centred = states - weights @ states
+    return (centred * weights[:, None]).T @ centred
+
+
+def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
+            rng: np.random.Generator, group: int = 1) -> None:
+    """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
+
+    Parameters
+    ----------
+    particles : the resampled set, changed in place
+    covariance : (6, 6) the set's weighted covariance before resampling
+        (:func:`weighted_state_covariance`)
+    scale : bandwidth per unit of the set's spread
+    floor : (6,) least jitter per coordinate (x, y [m], phi [rad], vx, vy [m/s], omega [rad/s])
+    rng : the source of the jitter
+    group : consecutive particles sharing one draw (a pose hypothesis weighed with every shape
+        keeps its members on the same pose); the count must be a multiple of it
+    """
+    if not len(particles):
         return
-    sigma = np.maximum(scale * spreads(particles.position, particles.angle, particles.velocity,
-                                       particles.angular_velocity), floor)
-    add_jitter(particles.position, particles.angle, particles.velocity,
-               particles.angular_velocity, rng.standard_normal((len(particles), 6)), sigma)
-
-
-@njit(cache=True)
-def spreads(position, angle, velocity, angular_velocity):
-    """(6,) standard deviations of N equally weighted states: x, y, phi, vx, vy, omega."""
-    count = len(angle)
-    mean = np.zeros(6)
-    for i in range(count):
-        row = _row(position, angle, velocity, angular_velocity, i)
-        for c in range(6):
-            mean[c] += row[c]
-    mean /= count
-    # Second pass about the mean, as numpy's std: the one-pass formula loses the digits of a
-    # collapsed set.
-    variance = np.zeros(6)
-    for i in range(count):
-        row = _row(position, angle, velocity, angular_velocity, i)
-        for c in range(6):
-            d = row[c] - mean[c]
-            variance[c] += d * d
-    return np.sqrt(variance / count)
-
-
-@njit(cache=True, inline="always")
-def _row(position, angle, velocity, angular_velocity, i):
-    offset = angle[i] - angle[0]
-    offset -= 2.0 * math.pi * math.floor((offset + math.pi) / (2.0 * math.pi))
-    return (position[i, 0], position[i, 1], offset, velocity[i, 0], velocity[i, 1],
-            angular_velocity[i])
-
-
-@njit(cache=True)
-def add_jitter(position, angle, velocity, angular_velocity, normals, sigma):
-    """Add ``normals[i, c] * sigma[c]`` to coordinate c of state i, in place."""
-    for i in range(len(angle)):
-        position[i, 0] += normals[i, 0] * sigma[0]
-        position[i, 1] += normals[i, 1] * sigma[1]
-        angle[i] += normals[i, 2] * sigma[2]
-        velocity[i, 0] += normals[i, 3] * sigma[3]
-        velocity[i, 1] += normals[i, 4] * sigma[4]
-        angular_velocity[i] += normals[i, 5] * sigma[5]
+    kernel = scale * scale * covariance + np.diag(np.square(floor))
+    # An eigendecomposition, not a Cholesky factor: the covariance of a collapsed set is
+    # singular up to rounding, and a zero floor leaves it so.
+    values, vectors = np.linalg.eigh(0.5 * (kernel + kernel.T))
+    factor = vectors * np.sqrt(np.maximum(values, 0.0))
+    jitter = np.repeat(rng.standard_normal((len(particles) // group, DIMENSIONS)) @ factor.T,
+                       group, axis=0)
+    particles.position += jitter[:, 0:2]
+    particles.angle += jitter[:, 2]
+    particles.velocity += jitter[:, 3:5]
+    particles.angular_velocity += jitter[:, 5]

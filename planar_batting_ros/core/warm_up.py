@@ -2,8 +2,7 @@
 
 The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry`), the support
 function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the
-particle set's moments (:mod:`~planar_batting_ros.core.moments`), its roughening
-(:mod:`~planar_batting_ros.core.roughening`), ballistic flight
+particle set's moments (:mod:`~planar_batting_ros.core.moments`), ballistic flight
 (:mod:`~planar_batting_ros.core.flight`) and the impact law
 (:mod:`~planar_batting_ros.core.impact`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
@@ -22,7 +21,6 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
-from planar_batting_ros.core.roughening import roughen
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -47,14 +45,13 @@ def compile_kernels() -> None:
     simulator.gaps(state, 0.0)
     shapes.support(state.shape, state.angle, order=2)
     shapes.point_distance(state.position + 1.0, state.position, state.angle, state.shape)
-    camera.project(shapes, state, config.camera)
+    side = config.cameras[0]
+    camera.project(shapes, state, side)
     on_screen = camera.CameraReading(True, -0.1, 0.1)
-    camera.image_log_likelihood(shapes, state, config.camera, on_screen, camera.DEFAULT_FLOOR, 0)
-    camera.log_likelihood(on_screen, *camera.project(shapes, state, config.camera),
-                          config.camera)
+    camera.image_log_likelihood(shapes, state, side, on_screen, camera.DEFAULT_FLOOR, 0)
+    camera.log_likelihood(on_screen, *camera.project(shapes, state, side), side)
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))
-    roughen(state.copy(), 0.1, np.zeros(6), np.random.default_rng(0))
     _compiled = True
 
 

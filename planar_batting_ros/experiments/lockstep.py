@@ -3,7 +3,8 @@
 This is the headless twin of the node graph (world_sim -> camera -> estimator, with the bat's
 joint states fed to the estimator): the same core objects, called in the same order, so figures
 measured here hold for the graph. Joint states reach the estimator at the physics rate, camera
-readings at the camera rate.
+readings at the camera rate (every camera of the world at the same instants, as DESIGN §3 has
+them, fused in one update).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planar_batting_ros.core import camera as camera_model
-from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.config import CameraConfig, WorldConfig
 from planar_batting_ros.core.estimator import Belief, EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.rig import SimulatedRig, WorldEvent
@@ -36,7 +37,7 @@ class Frame:
     time: float
     truth: np.ndarray | None  # (7,) x, y, phi, vx, vy, omega, shape
     belief: Belief | None  # None when the run had no filter
-    reading: camera_model.CameraReading
+    readings: list[camera_model.CameraReading]  # one per camera of the world, in its order
     update_seconds: float = math.nan  # wall time the filter's update took [s]
 
 
@@ -60,14 +61,24 @@ class Run:
     bat_history: JointTrack | None = None  # every joint state of the run (no horizon)
 
 
+def image(rig: SimulatedRig, camera: CameraConfig, rng: np.random.Generator
+          ) -> camera_model.CameraReading:
+    """One noisy reading of the rig's object by ``camera`` ("not visible" with none in play)."""
+    if not rig.in_play:
+        return camera_model.CameraReading(False, math.nan, math.nan)
+    u_low, u_high, in_front = camera_model.project(rig.shapes, rig.object, camera)
+    return camera_model.observe(u_low[0], u_high[0], in_front[0], camera, rng)
+
+
 def run_lockstep(world: WorldConfig, estimator: EstimatorConfig | None, duration: float,
                  seed: int, command=sinusoid(math.pi / 6, 0.6), physics_period: float = 0.005,
                  on_frame=None, kidnap_times=(), snapshot_every: int = 0) -> Run:
     """Simulate ``duration`` seconds; every camera frame updates the filter.
 
-    ``seed`` fixes the world (serves, impact noise), the camera noise and the filter's draws
-    through independent streams; ``estimator`` None runs the rig and the camera alone (the
-    frames carry no belief; the world and camera draw the same). ``on_frame(frame, filter)``,
+    ``seed`` fixes the world (serves, impact noise), each camera's noise and the filter's draws
+    through independent streams (a camera's draws do not depend on which others there are);
+    ``estimator`` None runs the rig and the cameras alone (the frames carry no belief; the
+    world and cameras draw the same). ``on_frame(frame, filter)``,
     if given, sees each frame. At each of ``kidnap_times`` the object is taken off the table
     (a drain the filter is not told of).
     Every ``snapshot_every``-th frame (0: none) the particle set is kept in ``Run.snapshots``.
@@ -75,12 +86,12 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig | None, duration
     kidnaps = sorted(kidnap_times)
     world_seed, camera_seed, filter_seed = np.random.SeedSequence(seed).spawn(3)
     rig = SimulatedRig(world, seed=world_seed, physics_period=physics_period)
-    camera_rng = np.random.default_rng(camera_seed)
+    camera_rngs = [np.random.default_rng(s) for s in camera_seed.spawn(len(world.cameras))]
     pf = None if estimator is None else ParticleFilter(estimator, world, rig.simulator,
                                                        np.random.default_rng(filter_seed))
     track = JointTrack()
     history = JointTrack(horizon=math.inf)
-    per_frame = max(1, round(1.0 / (world.camera.rate * physics_period)))
+    per_frame = max(1, round(1.0 / (world.cameras[0].rate * physics_period)))
     run = Run(estimator=pf, track=track, bat_history=history)
     steps = round(duration / physics_period)
     for k in range(steps):
@@ -94,17 +105,11 @@ def run_lockstep(world: WorldConfig, estimator: EstimatorConfig | None, duration
         history.add(rig.time, rig.joint.theta, rig.joint.rate)
         if (k + 1) % per_frame:
             continue
-        truth = None
-        if rig.in_play:
-            truth = rig.object.as_matrix()[0]
-            u_low, u_high, in_front = camera_model.project(rig.shapes, rig.object, world.camera)
-            reading = camera_model.observe(u_low[0], u_high[0], in_front[0], world.camera,
-                                           camera_rng)
-        else:
-            reading = camera_model.CameraReading(False, math.nan, math.nan)
+        truth = None if not rig.in_play else rig.object.as_matrix()[0]
+        readings = [image(rig, camera, rng) for camera, rng in zip(world.cameras, camera_rngs)]
         started = time.perf_counter()
-        belief = None if pf is None else pf.update(reading, rig.time, track)
-        frame = Frame(rig.time, truth, belief, reading, time.perf_counter() - started)
+        belief = None if pf is None else pf.update(readings, rig.time, track)
+        frame = Frame(rig.time, truth, belief, readings, time.perf_counter() - started)
         run.frames.append(frame)
         if pf is not None and snapshot_every and len(run.frames) % snapshot_every == 0:
             run.snapshots.append(Snapshot(rig.time, pf.particles.copy(), pf.weights,

@@ -1,46 +1,65 @@
-"""Roughening: the compiled spread is numpy's standard deviation (the angle's circular), and
-the jitter has the standard deviation asked for, floors included."""
+"""Roughening: the weighted covariance is the set's (the angle's circular), and the jitter has
+the covariance asked for, floors included, with one draw per group."""
 
 import numpy as np
 import pytest
 
-from planar_batting_ros.core.roughening import roughen, spreads
+from planar_batting_ros.core.roughening import roughen, weighted_state_covariance
 from planar_batting_ros.core.state import BodyState
 
 
 def random_set(rng, n, angle_centre):
+    """Correlated states: velocity depends on position, as a tracked flight makes it."""
+    x = rng.normal(3.0, rng.uniform(1e-3, 2.0), n)
     return BodyState.from_arrays(
-        rng.normal(3.0, rng.uniform(1e-6, 2.0), n), rng.normal(4.0, rng.uniform(1e-6, 2.0), n),
-        angle_centre + rng.normal(0.0, rng.uniform(1e-6, 1.0), n), rng.normal(0.0, 0.5, n),
-        rng.normal(0.0, 0.3, n), rng.normal(0.0, 1.0, n), rng.integers(0, 7, n))
+        x, rng.normal(4.0, rng.uniform(1e-3, 2.0), n),
+        angle_centre + rng.normal(0.0, rng.uniform(1e-3, 1.0), n),
+        0.5 * (x - 3.0) + rng.normal(0.0, 0.1, n), rng.normal(0.0, 0.3, n),
+        rng.normal(0.0, 1.0, n), rng.integers(0, 7, n))
 
 
-def test_spreads_are_the_standard_deviations_with_the_angle_unwrapped():
+def test_covariance_is_the_weighted_one_with_the_angle_unwrapped():
     rng = np.random.default_rng(0)
-    for _ in range(200):
+    for _ in range(100):
         n = int(rng.integers(2, 500))
         # Centred anywhere, +-pi included: a set straddling the cut is not a wide one.
         bodies = random_set(rng, n, rng.uniform(-4.0, 4.0))
-        expected = bodies.as_matrix()[:, :6].std(axis=0)
-        offsets = np.angle(np.exp(1j * (bodies.angle - bodies.angle[0])))
-        expected[2] = offsets.std()
-        got = spreads(bodies.position, bodies.angle, bodies.velocity, bodies.angular_velocity)
+        weights = rng.random(n)
+        weights /= weights.sum()
+        states = bodies.as_matrix()[:, :6]
+        centre = np.angle(np.sum(weights * np.exp(1j * bodies.angle)))
+        states[:, 2] = np.angle(np.exp(1j * (bodies.angle - centre)))
+        expected = np.cov(states, rowvar=False, aweights=weights, bias=True)
+        got = weighted_state_covariance(bodies, weights)
         assert np.allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("collapsed", [False, True])
-def test_the_jitter_has_the_spread_times_the_scale_or_the_floor(collapsed):
+def test_the_jitter_has_the_scaled_covariance_plus_the_floors(collapsed):
     rng = np.random.default_rng(1)
-    n, scale = 20000, 0.3
+    n, scale = 40000, 0.3
     bodies = random_set(rng, n, 3.0)
+    covariance = weighted_state_covariance(bodies, np.full(n, 1.0 / n))
     if collapsed:  # all copies of one particle: only the floors jitter them
         bodies = bodies.take(np.zeros(n, dtype=np.intp))
+        covariance = np.zeros((6, 6))
     floor = np.array([1e-3, 2e-3, 5e-3, 1e-3, 1e-3, 1e-2])
     before = bodies.copy()
-    sigma = np.maximum(scale * spreads(bodies.position, bodies.angle, bodies.velocity,
-                                       bodies.angular_velocity), floor)
-    roughen(bodies, scale, floor, rng)
+    roughen(bodies, covariance, scale, floor, rng)
     jitter = bodies.as_matrix()[:, :6] - before.as_matrix()[:, :6]
-    assert np.allclose(jitter.std(axis=0), sigma, rtol=0.03)
-    assert np.allclose(jitter.mean(axis=0), 0.0, atol=4 * sigma / np.sqrt(n))
+    expected = scale ** 2 * covariance + np.diag(floor ** 2)
+    sd = np.sqrt(np.diag(expected))
+    assert np.allclose(np.cov(jitter, rowvar=False), expected, rtol=0,
+                       atol=0.03 * np.outer(sd, sd).max())
+    assert np.allclose(jitter.mean(axis=0), 0.0, atol=5 * sd / np.sqrt(n))
     assert np.array_equal(bodies.shape, before.shape)
+
+
+def test_a_group_shares_one_draw():
+    rng = np.random.default_rng(2)
+    bodies = random_set(rng, 70, 0.0)
+    before = bodies.copy()
+    roughen(bodies, np.eye(6), 0.1, np.zeros(6), rng, group=7)
+    jitter = (bodies.as_matrix() - before.as_matrix()).reshape(10, 7, 7)
+    assert np.allclose(jitter, jitter[:, :1], atol=1e-15)
+    assert not np.allclose(jitter[0], jitter[1])
