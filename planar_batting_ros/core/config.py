@@ -391,11 +391,15 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def _yaml_problem(error: yaml.YAMLError) -> str:
-    """One line for a YAML error (PyYAML's own message spans several, with a snippet)."""
-    mark = getattr(error, "problem_mark", None)
-    problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-    return f"{where}{problem}"
+    """One line for a YAML error (PyYAML's own message spans several, with a snippet): what it
+    was reading and where, what went wrong and where."""
+    parts = []
+    for text, mark in ((getattr(error, "context", None), getattr(error, "context_mark", None)),
+                       (getattr(error, "problem", None), getattr(error, "problem_mark", None))):
+        if text:
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+            parts.append(f"{text}{where}")
+    return " ".join(("; ".join(parts) or str(error)).split())
 
 
 def load_world_config(path: str | Path | None = None) -> WorldConfig:
