@@ -119,6 +119,9 @@ def test_the_old_camera_form_is_its_own_line():
 
 VARIABLE_LISTS = {("goal", "deltas")}  # lists of numbers of any length; the others are pairs
 LIST_ENTRY_KINDS = {"walls": "wall", "cameras": "camera"}
+# The rule, written again here rather than read from the code under test: a camera's name is a
+# token of its topic camera/<name>/segment, a letter first.
+TOPIC_TOKEN = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 REQUIRED_KEYS = {"wall": {"name", "start", "end"}, "camera": {"name", "center", "direction"}}
 
 
@@ -176,7 +179,7 @@ def fits(path: tuple, value) -> bool | None:
         return isinstance(value, list) and len(value) > 0 and all(map(_is_number, value))
     if kind == "name":
         if entry_kind(path) == "camera":
-            return isinstance(value, str) and CAMERA_NAME.fullmatch(value) is not None
+            return isinstance(value, str) and TOPIC_TOKEN.fullmatch(value) is not None
         return isinstance(value, str) and value != ""
     if kind == "entries":
         return False if not isinstance(value, list) or not value else None
@@ -211,7 +214,24 @@ def values_of_the_right_type(kind: str):
     must load as written or fail naming the key's range."""
     return {"number": NUMBERS, "pair": st.lists(NUMBERS, min_size=2, max_size=2),
             "numbers": st.lists(NUMBERS, min_size=1, max_size=4),
-            "name": st.from_regex(CAMERA_NAME, fullmatch=True)}.get(kind, st.just({}))
+            "name": st.from_regex(TOPIC_TOKEN, fullmatch=True)}.get(kind, st.just({}))
+
+
+BAD_NUMBERS = st.sampled_from([True, False, math.nan, math.inf, -math.inf, "1e-4", "2", None])
+
+
+def near_misses(kind: str):
+    """Values a user might write that are of the wrong type, length or finiteness."""
+    pair_with_a_bad_number = st.tuples(NUMBERS, BAD_NUMBERS).flatmap(
+        lambda pair: st.permutations(list(pair)))
+    return {"number": st.one_of(BAD_NUMBERS, st.lists(NUMBERS, min_size=1, max_size=2)),
+            "pair": st.one_of(st.lists(NUMBERS, max_size=1),
+                              st.lists(NUMBERS, min_size=3, max_size=4),
+                              pair_with_a_bad_number, NUMBERS),
+            "numbers": st.one_of(st.just([]), NUMBERS, st.lists(
+                st.one_of(NUMBERS, BAD_NUMBERS), min_size=1, max_size=4)),
+            "name": st.sampled_from(["", "2nd", "_side", "side view", "side-view", "side/a",
+                                     "síde", True, 3, None])}.get(kind, ANY_VALUE)
 
 
 EXTRA_KEYS = st.from_regex(r"[a-z][a-z_]{0,9}", fullmatch=True)
@@ -223,10 +243,13 @@ def mutations(draw):
     value, expected)``; ``how`` one of replace, delete, extra (a key added) and append (a list
     entry added), ``path`` the key changed, ``expected`` "fail", "load" or "either"."""
     tree = copy.deepcopy(DEFAULT_FILE)
-    how = draw(st.sampled_from(["replace", "delete", "extra", "append"]))
+    how = draw(st.sampled_from(["replace"] * 3 + ["delete", "extra", "append"]))
     if how == "replace":
-        path = draw(st.sampled_from(sorted(PATHS, key=str)))
-        value = draw(st.one_of(ANY_VALUE, values_of_the_right_type(KINDS[path])))
+        # A kind first, then a key of that kind: the file has few names and pairs among many
+        # numbers, and the names are where the camera's topic rule is checked.
+        kind = draw(st.sampled_from(sorted(set(KINDS.values()))))
+        path = draw(st.sampled_from(sorted((p for p in PATHS if KINDS[p] == kind), key=str)))
+        value = draw(st.one_of(ANY_VALUE, values_of_the_right_type(kind), near_misses(kind)))
         get(tree, path[:-1])[path[-1]] = value
         verdict = fits(path, value)
         return tree, how, path, value, "fail" if verdict is False else "either"
@@ -277,7 +300,7 @@ def culprits(how: str, path: tuple) -> list[str]:
     return names
 
 
-@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutations())
 def test_a_mutated_world_file_loads_as_written_or_fails_naming_the_key(mutation):
     tree, how, path, value, expected = mutation
