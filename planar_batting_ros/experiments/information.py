@@ -1,152 +1,242 @@
-"""What *any* estimator can know of the object from the camera, in flight and through bounces.
+"""What *any* estimator can know of the object from the cameras, in flight and through bounces.
 
-Measures, all optimistic for any real estimator:
+Measures, all optimistic for any real estimator, for any list of cameras (their readings at one
+instant are independent given the state, so their log-likelihoods, and their Fisher
+informations, add):
 
-- the Cramér–Rao bound on the position (:func:`flight_position_bound`);
+- the Cramér–Rao bound on the position after a flight (:func:`flight_position_bound`), and the
+  Bayesian (Van Trees) bound after a bat impact for an observer who knows the state the impact
+  left but for the impact noise (``velocity_prior_stddev``);
 - through bounces, the posterior over the position of an observer who knows everything else
   (:func:`position_posteriors_knowing_the_rest`): the shape, angle, velocity and spin at the
-  start, the bat's motion, and a world without impact noise. Its prior is the serve's own
-  distribution, so this is the exact Bayesian answer for that observer, and
+  start, the bat's motion, and a world without impact noise. Its prior is uniform over a box
+  (the serve's own, or a box about the object small enough for a fine grid when the posterior
+  is tight), so this is the exact Bayesian answer for that observer, and
   :func:`largest_disk_mass` of it bounds the chance that *any* estimate of the position is
   within a given distance: ``P(|estimate - truth| <= r | readings)`` is the posterior mass of the
   disk of radius r about the estimate, so no estimate does better than the heaviest such disk;
 - the shape posterior of an observer who knows the object's pose exactly but not its shape
   (:func:`shape_posterior_knowing_the_pose`). In flight the track does not depend on the
-  shape, so silhouettes are all the camera says about it; an observer who must also infer the
+  shape, so silhouettes are all the cameras say about it; an observer who must also infer the
   pose knows less (the pose is independent of the shape a priori), so on average it cannot
   tell the shapes apart sooner;
 - through bounces, the shape posterior of an observer who knows the serve's state exactly and
   the bat's motion, but not the shape nor the impact noise
-  (:func:`shape_posterior_knowing_the_start`): each shape is simulated from the same start
-  with the world's own physics and noise, and its likelihood of the readings averaged over
-  the noise (Monte Carlo). It sees both the silhouettes and how each shape would have
-  bounced; a filter, which must infer the start too, knows less.
+  (:func:`shape_posterior_knowing_the_start`): each shape is followed from the same start by a
+  particle filter of its own over the impact noise (the world's physics and noise), whose
+  running product of mean likelihoods is that shape's evidence. It sees both the silhouettes
+  and how each shape would have bounced; a filter, which must infer the start too, knows less.
 
-The position bound:
+The position bounds:
 
 Between serve and first impact the object flies exactly: its track is fixed by six numbers
-theta = (x0, y0, vx0, vy0, phi0, omega) (its shape known). Each camera frame reads both image
-endpoints with independent Gaussian noise sigma, so the Fisher information of n frames is
-``J^T J / sigma^2`` with J the Jacobian of the 2n endpoint values with respect to theta, and no
-unbiased estimator of the position at time t can have a smaller covariance than
-``A(t) F^-1 A(t)^T``, A(t) the Jacobian of the position at t. (Clipping at the screen edge only
-removes information, so this bound is optimistic there.) Used to judge the filter: its error
-cannot beat this, whatever it does.
+theta = (x0, y0, vx0, vy0, phi0, omega) (its shape known). Each camera c reads both image
+endpoints of each of its frames with independent Gaussian noise sigma_c, so the Fisher
+information of the frames is ``sum_c J_c^T J_c / sigma_c^2`` with J_c the Jacobian of camera
+c's endpoint values with respect to theta, and no unbiased estimator of the position at time t
+can have a smaller covariance than ``A(t) F^-1 A(t)^T``, A(t) the Jacobian of the position at
+t. Endpoints off a camera's screen (clipped) carry no information here, which is optimistic
+only at the edge. After an impact, an observer told the position, angle and spin it left, and
+its velocity but for the impact noise (Eq. (6): each component of the velocity perturbed by
+sigma_P / m), has theta = (vx0, vy0) with a Gaussian prior; its Bayesian information adds the
+prior's ``I / (sigma_P / m)^2``, and the Van Trees inequality bounds the mean squared error of
+*any* estimator of the position, biased or not, by ``A F^-1 A^T`` (F evaluated at the truth).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from scipy.signal import fftconvolve
 
 from planar_batting_ros.core import camera as camera_model
-from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.camera import CameraReading
+from planar_batting_ros.core.config import CameraConfig, WorldConfig
 from planar_batting_ros.core.estimator import IMAGE_TOLERANCE
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
-from planar_batting_ros.core.resampling import log_mean_exp, normalized_weights
+from planar_batting_ros.core.resampling import normalized_weights, systematic_resample
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
+# Central-difference step of the bounds' Jacobians (metres, m/s, rad, rad/s alike).
+JACOBIAN_STEP = 1e-6
+# The shape observer knowing the start resamples a shape's samples when their effective number
+# falls below this fraction of them.
+OBSERVER_RESAMPLE = 0.5
 
-def _endpoints(simulator: Simulator, world: WorldConfig, params: np.ndarray, shape: int,
-               times: np.ndarray) -> np.ndarray:
-    """Both image endpoints at ``times`` of the flight that ``params`` starts."""
+
+def _flight_endpoints(simulator: Simulator, cameras: Sequence[CameraConfig],
+                      params: np.ndarray, shape: int, times: np.ndarray
+                      ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per camera, ``(endpoints (2F,), on_screen (2F,) bool)`` at ``times`` of the flight that
+    ``params`` (x0, y0, vx0, vy0, phi0, omega) starts."""
     x0, y0, vx, vy, phi0, omega = params
     track = BodyState.from_arrays(x0, y0, phi0, vx, vy, omega, np.full(len(times), shape))
     simulator.fly(track, times)  # the simulator's own flight, to each time at once
-    u_low, u_high, _ = camera_model.project(simulator.shapes, track, world.camera)
-    return np.concatenate([u_low, u_high])
+    images = []
+    for camera in cameras:
+        u_low, u_high, in_front = camera_model.project(simulator.shapes, track, camera)
+        w = camera.screen_half_width
+        seen = in_front & (u_low > -w) & (u_high < w)
+        images.append((np.concatenate([u_low, u_high]), np.concatenate([seen, seen])))
+    return images
 
 
-def flight_position_bound(world: WorldConfig, shapes: ShapeCatalog, initial: np.ndarray,
-                          duration: float, sigma: float | None = None) -> np.ndarray:
-    """(2, 2) Cramér–Rao bound on the position at ``duration`` after frames from 0 to then.
+def flight_fisher_information(world: WorldConfig, shapes: ShapeCatalog, initial: np.ndarray,
+                              duration: float, sigma: float | None = None,
+                              cameras: Sequence[CameraConfig] | None = None) -> np.ndarray:
+    """(6, 6) Fisher information of every camera's frames from 0 to ``duration`` [s] about the
+    flight's parameters (x0, y0, vx0, vy0, phi0, omega) at the first frame.
 
-    ``initial`` is the (7,) state at the first frame (x, y, phi, vx, vy, omega, shape).
+    ``initial`` is the (7,) state at the first frame (x, y, phi, vx, vy, omega, shape);
+    ``cameras`` default to the world's, each with its own noise and rate (``sigma``, if given,
+    replaces every camera's noise).
     """
-    sigma = world.camera.noise_stddev if sigma is None else sigma
-    times = np.arange(0.0, duration + 1e-9, 1.0 / world.camera.rate)
+    cameras = world.cameras if cameras is None else cameras
     params = np.array([initial[0], initial[1], initial[3], initial[4], initial[2], initial[5]])
     shape = int(initial[6])
     simulator = Simulator(world, shapes)
-    step = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
-    jacobian = np.empty((2 * len(times), 6))
-    for k in range(6):
-        delta = np.zeros(6)
-        delta[k] = step[k]
-        jacobian[:, k] = (_endpoints(simulator, world, params + delta, shape, times)
-                          - _endpoints(simulator, world, params - delta, shape, times)) / (
-                              2 * step[k])
-    information = jacobian.T @ jacobian / sigma ** 2
-    covariance = np.linalg.pinv(information)
-    a = np.zeros((2, 6))
-    a[0, 0] = a[1, 1] = 1.0
-    a[0, 2] = a[1, 3] = duration
-    return a @ covariance @ a.T
+    information = np.zeros((6, 6))
+    for index, camera in enumerate(cameras):
+        noise = camera.noise_stddev if sigma is None else sigma
+        times = np.arange(0.0, duration + 1e-9, 1.0 / camera.rate)
+        jacobian = np.empty((2 * len(times), 6))
+        for k in range(6):
+            delta = np.zeros(6)
+            delta[k] = JACOBIAN_STEP
+            ahead = _flight_endpoints(simulator, [camera], params + delta, shape, times)[0][0]
+            behind = _flight_endpoints(simulator, [camera], params - delta, shape, times)[0][0]
+            jacobian[:, k] = (ahead - behind) / (2 * JACOBIAN_STEP)
+        seen = _flight_endpoints(simulator, [camera], params, shape, times)[0][1]
+        jacobian = jacobian[seen & np.isfinite(jacobian).all(axis=1)]
+        information += jacobian.T @ jacobian / noise ** 2
+    return information
+
+
+def flight_position_bound(world: WorldConfig, shapes: ShapeCatalog, initial: np.ndarray,
+                          duration: float, sigma: float | None = None,
+                          cameras: Sequence[CameraConfig] | None = None,
+                          velocity_prior_stddev: float | None = None) -> np.ndarray:
+    """(2, 2) bound on the covariance of the position at ``duration`` [s] after frames of every
+    camera from 0 to then (see the module docstring).
+
+    ``velocity_prior_stddev`` None: the Cramér–Rao bound of an unbiased estimator without a
+    prior, all six flight parameters unknown. A number [m/s]: the Van Trees bound on the mean
+    squared error of any estimator that is told the first frame's position, angle and spin,
+    and whose prior on the velocity is Gaussian about the truth with that deviation per
+    component (the impact noise, after a bounce).
+    """
+    information = flight_fisher_information(world, shapes, initial, duration, sigma, cameras)
+    if velocity_prior_stddev is None:
+        a = np.zeros((2, 6))
+        a[0, 0] = a[1, 1] = 1.0
+        a[0, 2] = a[1, 3] = duration
+        return a @ np.linalg.pinv(information) @ a.T
+    velocity = information[2:4, 2:4] + np.eye(2) / velocity_prior_stddev ** 2
+    return duration ** 2 * np.linalg.inv(velocity)
+
+
+def _frame_log_likelihood(shapes: ShapeCatalog, bodies, cameras: Sequence[CameraConfig],
+                          readings: Sequence[CameraReading | None], floor: float,
+                          iterations: Sequence[int] | None = None) -> np.ndarray:
+    """(N,) log-likelihood of one frame's readings (one per camera, None: not received) for
+    each body: the cameras' own log-likelihoods, added."""
+    total = 0.0
+    for k, (camera, reading) in enumerate(zip(cameras, readings)):
+        if reading is None:
+            continue
+        steps = camera_model.NEWTON_ITERATIONS if iterations is None else iterations[k]
+        total = total + camera_model.image_log_likelihood(shapes, bodies, camera, reading,
+                                                          floor, steps)
+    return np.broadcast_to(total, (len(bodies),)) if np.ndim(total) == 0 else total
 
 
 def shape_posterior_knowing_the_pose(world: WorldConfig, shapes: ShapeCatalog,
-                                     truths: np.ndarray, readings: list,
+                                     truths: np.ndarray, readings: Sequence,
                                      floor: float = camera_model.DEFAULT_FLOOR) -> np.ndarray:
     """(F, S) posterior over the S shapes after each of F frames, for an observer who knows
     the pose of every frame (``truths`` (F, 7) rows x, y, phi, ...) and starts from a uniform
-    prior: each shape's silhouette at that pose, weighed by the camera's likelihood of the
-    frame's reading (the filter's own model, outlier floor included)."""
+    prior: each shape's silhouette at that pose, weighed by every camera's likelihood of the
+    frame's readings (``readings[f]``: one per camera of the world; the filter's own model,
+    outlier floor included)."""
     count = len(shapes)
     candidates = np.arange(count)
     log_posterior = np.zeros(count)
     posteriors = np.empty((len(truths), count))
-    for k, (truth, reading) in enumerate(zip(truths, readings)):
-        poses = (np.tile(truth[:2], (count, 1)), np.full(count, truth[2]), candidates)
-        u_low, u_high, in_front = camera_model.project(shapes, poses, world.camera)
-        log_posterior += camera_model.log_likelihood(reading, u_low, u_high, in_front,
-                                                     world.camera, floor)
-        weights = np.exp(log_posterior - log_posterior.max())
-        posteriors[k] = weights / weights.sum()
+    for k, (truth, frame) in enumerate(zip(truths, readings)):
+        poses = BodyState.from_arrays(truth[0], truth[1], truth[2], 0.0, 0.0, 0.0, candidates)
+        log_posterior += _frame_log_likelihood(shapes, poses, world.cameras, frame, floor)
+        posteriors[k] = normalized_weights(log_posterior)
     return posteriors
 
 
 def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
                                       start: np.ndarray, start_time: float,
-                                      frame_times: np.ndarray, readings: list,
+                                      frame_times: np.ndarray, readings: Sequence,
                                       bat: JointTrack, rng: np.random.Generator,
-                                      samples: int = 64, step: float = 0.005,
+                                      samples: int = 256, step: float = 0.005,
                                       floor: float = camera_model.DEFAULT_FLOOR) -> np.ndarray:
     """(F, S) posterior over the S shapes after each frame, for an observer who knows the state
     ``start`` (7,) at ``start_time`` and the bat's motion ``bat``, and starts from a uniform
-    prior. Each shape is simulated ``samples`` times from ``start`` in steps of ``step``
-    (the world's physics period) with the world's impact noise; its likelihood of the readings
-    is the mean over those samples (no resampling: a few seconds of bounces keep enough of
-    them near the truth)."""
+    prior.
+
+    Each shape is followed by ``samples`` copies of ``start`` simulated in steps of ``step``
+    (the world's physics period) with the world's impact noise, weighed by every camera's
+    likelihood of each frame's readings (``readings[f]``, one per camera). A shape's evidence
+    is the product over frames of its samples' weighted mean likelihood (the standard
+    unbiased estimate of a particle filter's marginal likelihood); its samples are resampled
+    among themselves (systematic) when their effective number falls below OBSERVER_RESAMPLE
+    of them, so that after a bounce the samples the readings favour carry the evidence on (in
+    flight they are all alike, and the evidence is exact).
+    """
     count = len(simulator.shapes)
     rows = np.repeat(np.asarray(start, dtype=float)[None, :], count * samples, axis=0)
     rows[:, 6] = np.repeat(np.arange(count), samples)
     bodies = BodyState.from_matrix(rows)
-    log_likelihood = np.zeros(count * samples)
+    log_weights = np.full((count, samples), -math.log(samples))  # normalised per shape
+    log_evidence = np.zeros(count)
     posteriors = np.empty((len(frame_times), count))
     time = start_time
-    for k, (frame_time, reading) in enumerate(zip(frame_times, readings)):
+    for k, (frame_time, frame) in enumerate(zip(frame_times, readings)):
         simulator.step_through(bodies, bat, time, frame_time, step, rng)
         time = max(time, frame_time)
-        u_low, u_high, in_front = camera_model.project(simulator.shapes, bodies, world.camera)
-        log_likelihood += camera_model.log_likelihood(reading, u_low, u_high, in_front,
-                                                      world.camera, floor)
-        per_shape = np.array([log_mean_exp(block) for block in
-                              log_likelihood.reshape(count, samples)])
-        posteriors[k] = normalized_weights(per_shape)
+        joint = log_weights + _frame_log_likelihood(simulator.shapes, bodies, world.cameras,
+                                                    frame, floor).reshape(count, samples)
+        top = joint.max(axis=1, keepdims=True)
+        increment = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
+        log_evidence += increment
+        log_weights = joint - increment[:, None]
+        posteriors[k] = normalized_weights(log_evidence)
+        weights = np.exp(log_weights)
+        effective = 1.0 / np.sum(weights ** 2, axis=1)
+        for shape in np.flatnonzero(effective < OBSERVER_RESAMPLE * samples):
+            chosen = systematic_resample(weights[shape], samples, rng) + shape * samples
+            bodies.put(np.arange(shape * samples, (shape + 1) * samples), bodies.take(chosen))
+            log_weights[shape] = -math.log(samples)
     return posteriors
+
+
+def grid_about(center: Sequence[float], half_width: float, spacing: float,
+               limits: tuple | None = None) -> tuple[float, float, float, float]:
+    """(x_low, x_high, y_low, y_high): the box of ``half_width`` [m] about ``center``, within
+    ``limits`` (the same form) if given."""
+    box = (center[0] - half_width, center[0] + half_width,
+           center[1] - half_width, center[1] + half_width)
+    if limits is None:
+        return box
+    return (max(box[0], limits[0]), min(box[1], limits[1]),
+            max(box[2], limits[2]), min(box[3], limits[3]))
 
 
 def position_posteriors_knowing_the_rest(simulator: Simulator, world: WorldConfig,
                                          start: np.ndarray, start_time: float,
-                                         frame_times: np.ndarray, readings: list,
+                                         frame_times: np.ndarray, readings: Sequence,
                                          bat: JointTrack, box: tuple, spacing: float = 0.02,
                                          step: float = 0.005, floor: float = 0.0
-                                         ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                                         ) -> Iterator[tuple[np.ndarray, np.ndarray, float]]:
     """The position posterior, after each of ``frame_times``, of an observer who knows all of
     the state ``start`` (7,) at ``start_time`` but its position, and the bat's motion ``bat``,
     in a world whose impacts are exact (simulated without impact noise).
@@ -154,33 +244,37 @@ def position_posteriors_knowing_the_rest(simulator: Simulator, world: WorldConfi
     The prior is uniform over ``box`` (x_low, x_high, y_low, y_high [m]), on a grid of
     ``spacing`` [m] without the points where the body would overlap a wall or the bat; each
     point is simulated through the frames in steps of ``step`` (the world's physics period)
-    and weighed by the camera's likelihood of the readings (``floor``: 0 is the world's own
-    camera, which has no outliers). A spacing of 0.02 m resolves the posterior of this world's
-    camera: halving it moved :func:`largest_disk_mass` by at most 0.003 on its serves.
+    and weighed by every camera's likelihood of the frame's readings (``readings[f]``, one per
+    camera; ``floor``: 0 is the world's own cameras, which have no outliers).
 
-    Yields, after each frame, ``(positions (M, 2) [m], weights (M,))``: the grid points where
-    they are then and their posterior weights (summing to one). ``positions`` is the
-    simulation's own array, valid until the next frame is asked for.
+    Yields, after each frame, ``(positions (M, 2) [m], weights (M,), edge)``: the grid points
+    where they are then, their posterior weights (summing to one), and the weight of the
+    points on the box's outermost ring of the grid (a box that cuts off a posterior's tail
+    shows there; a box about the object is only an exact prior when that is negligible).
+    ``positions`` is the simulation's own array, valid until the next frame is asked for.
     """
     x_low, x_high, y_low, y_high = box
     xs, ys = np.meshgrid(np.arange(x_low, x_high + 1e-9, spacing),
                          np.arange(y_low, y_high + 1e-9, spacing))
+    ring = np.zeros(xs.shape, dtype=bool)
+    ring[0, :] = ring[-1, :] = ring[:, 0] = ring[:, -1] = True
     rows = np.repeat(np.asarray(start, dtype=float)[None, :], xs.size, axis=0)
     rows[:, 0], rows[:, 1] = xs.ravel(), ys.ravel()
     bodies = BodyState.from_matrix(rows)
-    bodies = bodies.take(np.flatnonzero(~simulator.overlapping(bodies,
-                                                               bat.state_at(start_time)[0])))
-    iterations = camera_model.newton_iterations(
-        simulator.shapes, world.camera, world.table_box(),
-        IMAGE_TOLERANCE * world.camera.noise_stddev)
+    kept = np.flatnonzero(~simulator.overlapping(bodies, bat.state_at(start_time)[0]))
+    bodies, ring = bodies.take(kept), ring.ravel()[kept]
+    iterations = [camera_model.newton_iterations(simulator.shapes, camera, world.table_box(),
+                                                 IMAGE_TOLERANCE * camera.noise_stddev)
+                  for camera in world.cameras]
     log_likelihood = np.zeros(len(bodies))
     time = start_time
-    for frame_time, reading in zip(frame_times, readings):
+    for frame_time, frame in zip(frame_times, readings):
         simulator.step_through(bodies, bat, time, frame_time, step, None, 0.0)
         time = max(time, frame_time)
-        log_likelihood += camera_model.image_log_likelihood(
-            simulator.shapes, bodies, world.camera, reading, floor, iterations)
-        yield bodies.position, normalized_weights(log_likelihood)
+        log_likelihood += _frame_log_likelihood(simulator.shapes, bodies, world.cameras, frame,
+                                                floor, iterations)
+        weights = normalized_weights(log_likelihood)
+        yield bodies.position, weights, float(weights[ring].sum())
 
 
 # Weights below this share of the largest are left out of largest_disk_mass's histogram (and

@@ -1,73 +1,123 @@
-"""The Cramer-Rao bound of a flight seen by the camera, used to judge the filter."""
+"""What any estimator can know from the cameras: the Cramér-Rao and Van Trees bounds of a
+flight, and the observers who are handed all but what they infer."""
+
+from dataclasses import replace
 
 import numpy as np
 
+from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
-from planar_batting_ros.experiments.information import flight_position_bound
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.experiments.information import (
+    flight_position_bound,
+    grid_about,
+    largest_disk_mass,
+    position_posteriors_knowing_the_rest,
+    shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_start,
+)
 
 WORLD, SHAPES = WorldConfig(), ShapeCatalog()
+SIDE = WORLD.camera("side")
 START = np.array([4.0, 5.0, 0.3, 0.2, 0.1, 0.5, 0])
+
+
+def with_cameras(*cameras, noise=None, world=WORLD):
+    """The world seen by ``cameras`` only, each with endpoint noise ``noise`` if given."""
+    if noise is not None:
+        cameras = tuple(replace(c, noise_stddev=noise) for c in cameras)
+    return replace(world, cameras=tuple(cameras))
 
 
 def test_bound_scales_with_the_noise_variance_and_shrinks_with_time():
     loud = flight_position_bound(WORLD, SHAPES, START, 2.0, sigma=0.1)
     quiet = flight_position_bound(WORLD, SHAPES, START, 2.0, sigma=0.05)
     assert np.allclose(quiet, loud / 4.0, rtol=1e-6)
-    short = flight_position_bound(WORLD, SHAPES, START, 1.0)
+    short = flight_position_bound(WORLD, SHAPES, START, 1.0, sigma=0.1)
     assert np.trace(loud) < np.trace(short)
 
 
-def test_range_along_the_line_of_sight_is_the_weak_direction():
-    bound = flight_position_bound(WORLD, SHAPES, START, 2.0)
+def test_one_camera_sees_range_along_its_line_of_sight_worst():
+    bound = flight_position_bound(with_cameras(SIDE), SHAPES, START, 2.0)
     values, vectors = np.linalg.eigh(bound)
     weak = vectors[:, -1]
     end = START[:2] + 2.0 * START[3:5] + 0.5 * np.asarray(WORLD.gravity) * 4.0
-    sight = (end - WORLD.camera.center) / np.linalg.norm(end - WORLD.camera.center)
+    sight = (end - SIDE.center) / np.linalg.norm(end - SIDE.center)
     assert abs(weak @ sight) > 0.95  # range, not bearing, is what the camera barely sees
     assert np.sqrt(values[-1]) > 10 * np.sqrt(values[0])
 
 
-def _flight_readings(shape: int, noise: float, frames: int, seed: int):
-    """Noisy readings of a spinning body's flight, and its true rows."""
-    from dataclasses import replace
+def test_a_second_camera_at_right_angles_pins_the_range_down():
+    """The informations of the cameras add: side and overhead together bound the position far
+    below the side camera alone (whose weak direction the overhead camera sees across), and
+    below the overhead camera alone."""
+    both = np.sqrt(np.trace(flight_position_bound(WORLD, SHAPES, START, 2.0)))
+    side = np.sqrt(np.trace(flight_position_bound(with_cameras(SIDE), SHAPES, START, 2.0)))
+    overhead = np.sqrt(np.trace(flight_position_bound(
+        with_cameras(WORLD.camera("overhead")), SHAPES, START, 2.0)))
+    assert both < side / 5 and both < overhead
+    values = np.linalg.eigvalsh(flight_position_bound(WORLD, SHAPES, START, 2.0))
+    assert np.sqrt(values[-1]) < 3 * np.sqrt(values[0])  # no weak direction left
 
-    from planar_batting_ros.core import camera as camera_model
-    from planar_batting_ros.core.physics import Simulator
-    from planar_batting_ros.core.state import BodyState
 
-    world = replace(WORLD, camera=replace(WORLD.camera, noise_stddev=noise))
-    times = np.arange(frames) / world.camera.rate
+def test_after_an_impact_the_bound_lies_between_the_cameras_and_the_impact_noise_alone():
+    """The Van Trees bound with the impact noise as the velocity prior: never above what the
+    prior alone leaves (t^2 s^2 per axis), near it when the cameras see little, and far below
+    it when they see well."""
+    t, prior = 0.5, 0.05
+    alone = t ** 2 * prior ** 2
+    seen = flight_position_bound(WORLD, SHAPES, START, t, velocity_prior_stddev=prior)
+    blind = flight_position_bound(WORLD, SHAPES, START, t, sigma=100.0,
+                                  velocity_prior_stddev=prior)
+    assert np.all(np.linalg.eigvalsh(seen) > 0)
+    assert np.trace(seen) < 0.5 * 2 * alone
+    assert np.isclose(np.trace(blind), 2 * alone, rtol=1e-3)
+
+
+def _flight_readings(world, shape: int, frames: int, seed: int):
+    """Noisy readings (one list per frame, one reading per camera) of a spinning body's
+    flight, and its true rows."""
+    times = np.arange(frames) / world.cameras[0].rate
     track = BodyState.from_arrays(4.0, 5.0, 0.3, 0.2, 0.1, 0.8, np.full(frames, shape))
     Simulator(world, SHAPES).fly(track, times)
-    u_low, u_high, in_front = camera_model.project(SHAPES, track, world.camera)
     rng = np.random.default_rng(seed)
-    readings = [camera_model.observe(lo, hi, front, world.camera, rng)
-                for lo, hi, front in zip(u_low, u_high, in_front)]
-    return world, track.as_matrix(), readings
+    images = [camera_model.project(SHAPES, track, camera) for camera in world.cameras]
+    readings = [[camera_model.observe(lo[k], hi[k], front[k], camera, rng)
+                 for camera, (lo, hi, front) in zip(world.cameras, images)]
+                for k in range(frames)]
+    return track.as_matrix(), readings
 
 
 def test_knowing_the_pose_the_silhouettes_tell_the_shape_when_the_noise_is_small():
-    from planar_batting_ros.experiments.information import shape_posterior_knowing_the_pose
-
+    precise = with_cameras(*WORLD.cameras, noise=1e-3)
     for shape in range(len(SHAPES)):
-        world, truths, readings = _flight_readings(shape, 1e-3, 100, seed=shape)
-        posterior = shape_posterior_knowing_the_pose(world, SHAPES, truths, readings)
+        truths, readings = _flight_readings(precise, shape, 100, seed=shape)
+        posterior = shape_posterior_knowing_the_pose(precise, SHAPES, truths, readings)
         assert np.allclose(posterior.sum(axis=1), 1.0)
         assert posterior[-1, shape] > 0.99, (shape, posterior[-1])
-    # At the world's noise the near-round shapes stay confusable for the same 2 s.
-    world, truths, readings = _flight_readings(0, 0.1, 100, seed=1)
-    posterior = shape_posterior_knowing_the_pose(world, SHAPES, truths, readings)
+    # The paper's camera (side alone, noise 0.1) leaves the near-round shapes confusable.
+    paper = with_cameras(SIDE, noise=0.1)
+    truths, readings = _flight_readings(paper, 0, 100, seed=1)
+    posterior = shape_posterior_knowing_the_pose(paper, SHAPES, truths, readings)
     assert posterior[-1, 0] < 0.9
 
 
-def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev=None):
-    """Readings of a body started at ``start`` (7,) at t = 0 over the bat held level, which it
-    meets at about 0.9 s (the start below); the bat's track; whether it bounced."""
-    from planar_batting_ros.core import camera as camera_model
-    from planar_batting_ros.core.joint_track import JointTrack
-    from planar_batting_ros.core.state import BodyState
+def test_a_camera_whose_reading_did_not_come_adds_nothing():
+    truths, readings = _flight_readings(WORLD, 2, 20, seed=3)
+    side_only = shape_posterior_knowing_the_pose(with_cameras(SIDE), SHAPES, truths,
+                                                 [[r[0]] for r in readings])
+    missing = shape_posterior_knowing_the_pose(WORLD, SHAPES, truths,
+                                               [[r[0], None] for r in readings])
+    assert np.allclose(side_only, missing)
 
+
+def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev=None):
+    """Readings (per frame, per camera) of a body started at ``start`` (7,) at t = 0 over the
+    bat held level, which it meets at about 0.9 s (the start below); the bat's track; whether
+    it bounced; the body at the end."""
     bat = JointTrack()
     bat.add(0.0, 0.0, 0.0)
     bat.add(10.0, 0.0, 0.0)
@@ -78,9 +128,11 @@ def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev
             bounced |= bool(len(simulator.step(truth, bat.motion(t, t + 0.005), rng,
                                                noise_stddev).impacts))
             t += 0.005
-        u_low, u_high, in_front = camera_model.project(SHAPES, truth, world.camera)
-        readings.append(camera_model.observe(u_low[0], u_high[0], in_front[0], world.camera,
-                                             rng))
+        frame = []
+        for camera in world.cameras:
+            u_low, u_high, in_front = camera_model.project(SHAPES, truth, camera)
+            frame.append(camera_model.observe(u_low[0], u_high[0], in_front[0], camera, rng))
+        readings.append(frame)
     return readings, bat, bounced, truth
 
 
@@ -88,14 +140,10 @@ BOUNCING_START = np.array([4.0, 1.4, 0.4, 0.1, 0.0, 0.5, 0])
 
 
 def test_knowing_the_start_the_readings_through_a_bounce_tell_the_shape():
-    """The observer that simulates every shape from the known start (bounces included) puts
-    its belief on the true shape when the readings are precise, and stays a distribution."""
-    from dataclasses import replace
-
-    from planar_batting_ros.core.physics import Simulator
-    from planar_batting_ros.experiments.information import shape_posterior_knowing_the_start
-
-    world = replace(WORLD, camera=replace(WORLD.camera, noise_stddev=1e-3))
+    """The observer that follows every shape from the known start (bounces and their noise
+    included) puts its belief on the true shape when the readings are precise, and stays a
+    distribution."""
+    world = with_cameras(*WORLD.cameras, noise=1e-3)
     simulator = Simulator(world, SHAPES)
     times = np.arange(1, 76) * 0.02  # 1.5 s: the body meets the bat at about 0.9 s
     for shape in (0, 2, 5):
@@ -106,62 +154,59 @@ def test_knowing_the_start_the_readings_through_a_bounce_tell_the_shape():
         assert bounced
         posterior = shape_posterior_knowing_the_start(simulator, world, start, 0.0, times,
                                                       readings, bat, np.random.default_rng(9),
-                                                      samples=16)
+                                                      samples=32)
         assert np.allclose(posterior.sum(axis=1), 1.0)
         assert posterior[-1, shape] > 0.99, (shape, posterior[-1])
 
 
-def _knowing_the_rest(noise_stddev: float, box_half_width: float | None, duration: float):
+def _knowing_the_rest(world, box, duration: float, spacing: float):
     """The position posterior of the observer knowing all but the position, after
-    ``duration`` s of readings of BOUNCING_START (a world without impact noise); its prior is
-    the box of ``box_half_width`` about the start, or the serve's box (None)."""
-    from dataclasses import replace
-
-    from planar_batting_ros.core.physics import Simulator
-    from planar_batting_ros.experiments.information import position_posteriors_knowing_the_rest
-
-    world = replace(WORLD, impulse_noise_stddev=0.0,
-                    camera=replace(WORLD.camera, noise_stddev=noise_stddev))
+    ``duration`` s of readings of BOUNCING_START (a world without impact noise)."""
+    world = replace(world, impulse_noise_stddev=0.0)
     simulator = Simulator(world, SHAPES)
     times = np.arange(0, round(duration / 0.02) + 1) * 0.02
     readings, bat, bounced, truth = _readings_through_a_bounce(
         world, simulator, BOUNCING_START, times, np.random.default_rng(4))
-    x, y = BOUNCING_START[:2]
-    box = ((world.serve.x_range + world.serve.y_range) if box_half_width is None else
-           (x - box_half_width, x + box_half_width, y - box_half_width, y + box_half_width))
-    *_, (positions, weights) = position_posteriors_knowing_the_rest(
-        simulator, world, BOUNCING_START, 0.0, times, readings, bat, box)
-    return positions, weights, truth.position[0], bounced
+    *_, (positions, weights, edge) = position_posteriors_knowing_the_rest(
+        simulator, world, BOUNCING_START, 0.0, times, readings, bat, box, spacing)
+    return positions, weights, edge, truth.position[0], bounced
 
 
-def test_knowing_all_but_the_position_a_precise_camera_pins_it_through_a_bounce():
-    from planar_batting_ros.experiments.information import largest_disk_mass
-
-    positions, weights, truth, bounced = _knowing_the_rest(1e-3, 0.5, 1.5)
+def test_knowing_all_but_the_position_two_cameras_pin_it_through_a_bounce():
+    """The default rig, a grid local to the start: after 1.5 s and a bounce the posterior (of
+    about 0.01 m) is centred within 0.03 m of the truth, its heaviest 0.05 m disk holds nearly
+    all of it, and the box's edge holds none (so the local box is as good as the serve's)."""
+    box = grid_about(BOUNCING_START[:2], 0.1, 0.002)
+    positions, weights, edge, truth, bounced = _knowing_the_rest(WORLD, box, 1.5, 0.002)
     assert bounced
     assert np.isclose(weights.sum(), 1.0)
     assert np.hypot(*(weights @ positions - truth)) < 0.03
-    lower, upper = largest_disk_mass(positions, weights, 0.1)
+    lower, upper = largest_disk_mass(positions, weights, 0.05)
     assert 0.9 < lower <= upper <= 1.0
+    assert edge < 1e-6
 
 
-def test_knowing_all_but_the_position_this_camera_leaves_it_uncertain_after_a_bounce():
-    """The world's camera (noise 0.1) and the serve's prior: 1.5 s of readings, a bounce among
-    them, leave no 0.1 m disk with half the posterior."""
-    from planar_batting_ros.experiments.information import largest_disk_mass
-
-    positions, weights, truth, bounced = _knowing_the_rest(0.1, None, 1.5)
+def test_knowing_all_but_the_position_the_papers_camera_leaves_it_uncertain():
+    """The paper's camera (side alone, noise 0.1) and the serve's prior: 1.5 s of readings,
+    a bounce among them, leave no 0.1 m disk with half the posterior."""
+    paper = with_cameras(SIDE, noise=0.1)
+    box = paper.serve.x_range + paper.serve.y_range
+    positions, weights, _, truth, bounced = _knowing_the_rest(paper, box, 1.5, 0.02)
     assert bounced
     lower, upper = largest_disk_mass(positions, weights, 0.1)
     assert lower <= upper < 0.5
+
+
+def test_a_box_that_cuts_the_posterior_shows_weight_on_its_edge():
+    box = grid_about(BOUNCING_START[:2] + [0.3, 0.0], 0.25, 0.01)  # the truth outside
+    *_, edge, _, _ = _knowing_the_rest(WORLD, box, 0.1, 0.01)
+    assert edge > 0.1
 
 
 def test_largest_disk_mass_brackets_the_heaviest_disk_about_every_cell_centre():
     """Over random clouds: the heaviest 0.1 m disk about the histogram's cell centres lies
     between the bounds (the lower one is never above the best of them, the upper never
     below), and the bracket is narrow."""
-    from planar_batting_ros.experiments.information import largest_disk_mass
-
     radius, cell = 0.1, 0.01
     for seed in range(5):
         rng = np.random.default_rng(seed)
