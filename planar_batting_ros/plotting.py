@@ -113,3 +113,37 @@ def write_estimation_figures(run, world: WorldConfig, directory, tag: str) -> li
                                          out / f"particles_impact_{tag}.png",
                                          "A bat impact: the set spreads again"))
     return paths
+
+
+def reliability_figure(curves: dict, path) -> Path:
+    """The shape posterior's reliability, one panel per particle count: each probability the
+    filter gave a shape (binned) against how often that shape was the true one, with the
+    number of (frame, shape) pairs in each bin; the diagonal is a calibrated posterior.
+
+    ``curves``: {particle count: (edges, mean claimed, observed frequency, counts)}, as
+    :func:`planar_batting_ros.experiments.estimation.reliability` returns them.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 4.4), squeeze=False)
+    for ax, (count, (edges, claimed, frequency, counts)) in zip(axes[0], curves.items()):
+        ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--", label="calibrated")
+        filled = counts > 0
+        ax.plot(claimed[filled], frequency[filled], "o-", color="tab:blue",
+                label="filter")
+        for x, y, n in zip(claimed[filled], frequency[filled], counts[filled]):
+            ax.annotate(f"{n:,}", (x, y), textcoords="offset points", xytext=(4, -10),
+                        fontsize=7)
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("probability given to a shape (bins of 0.1)")
+        ax.set_ylabel("frequency of that shape being the true one")
+        ax.set_title(f"N = {count:,}", fontsize=10)
+        ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle("Shape posterior reliability\n(every frame and shape; numbers: pairs per bin)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
