@@ -292,7 +292,19 @@ class WorldConfig:
         self.goal.validate()
         _validate_list(self.cameras, CameraConfig, "cameras", "cameras")
         self.serve.validate()
+        self._validate_serve_on_the_table()
         return self
+
+    def _validate_serve_on_the_table(self) -> None:
+        """Serves fall within the walls' extent and above the drain: a box off the table would
+        drain every object at once, or leave nowhere clear to place one (a runtime error)."""
+        x_low, x_high, y_low, y_high = self.table_box()
+        (x0, x1), (y0, y1) = self.serve.x_range, self.serve.y_range
+        require(x_low <= x0 and x1 <= x_high, "serve.x_range",
+                f"within the walls, x in [{x_low:g}, {x_high:g}] [m]", self.serve.x_range)
+        require(y_low < y0 and y1 <= y_high, "serve.y_range",
+                f"above drain_height and within the walls, y in ({y_low:g}, {y_high:g}] [m]",
+                self.serve.y_range)
 
 
 def _validate_list(items, kind, key: str, what: str) -> None:

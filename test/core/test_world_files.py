@@ -94,6 +94,8 @@ def test_issue_13s_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     ("drain_height: " + "9" * 400 + "\n", "drain_height"),
     ("goal: {center: [7, 3, 0]}\n", "goal.center"),
     ("serve: {speed_range: [0.5]}\n", "serve.speed_range"),
+    ("serve: {x_range: [9.0, 10.0]}\n", "serve.x_range must be within the walls"),
+    ("drain_height: 4.0\n", "serve.y_range must be above drain_height"),
 ])
 def test_more_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     path = tmp_path / "world.yaml"
@@ -294,6 +296,8 @@ def culprits(how: str, path: tuple) -> list[str]:
     """The keys an error may name for this mutation: the one mutated (or added or missing),
     and for a change inside a pair or a list's length, the pair or the list."""
     names = [key_path(path)]
+    if path[0] in ("walls", "drain_height"):
+        names.append(path[0])  # they bound the serve: "serve.x_range must be within the walls"
     parent = path[:-1]
     if parent and (KINDS.get(parent) in ("pair", "entries") or how in ("delete", "append")):
         names.append(key_path(parent))
