@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,16 +63,17 @@ def require(ok: bool, key: str, allowed: str, value) -> None:
 
 
 def _reads_as_number(text: str) -> bool:
+    """Whether ``text`` is a finite number that YAML read as text (``1e-4``)."""
     try:
-        float(text)
+        return math.isfinite(float(text))
     except ValueError:
         return False
-    return True
 
 
 def is_number(value) -> bool:
-    """A finite int or float. Booleans are not numbers, though Python counts them as ints."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    """A finite real number (int, float or a numpy scalar). Booleans are not numbers, though
+    Python counts them as ints."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return False
     try:
         return math.isfinite(value)
