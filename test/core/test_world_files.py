@@ -95,14 +95,42 @@ def test_issue_13s_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     ("goal: {center: [7, 3, 0]}\n", "goal.center"),
     ("serve: {speed_range: [0.5]}\n", "serve.speed_range"),
     ("serve: {x_range: [9.0, 10.0]}\n", "serve.x_range must be within the walls"),
+    ("? [a, b]\n: 1\n", "unhashable key"),
+    ("\xff\n", "not UTF-8"),
     ("drain_height: 4.0\n", "serve.y_range must be above drain_height"),
 ])
 def test_more_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     path = tmp_path / "world.yaml"
-    path.write_text(text)
+    path.write_bytes(text.encode("latin-1"))  # "\xff": a byte that is not UTF-8
     with pytest.raises(ConfigError) as caught:
         load_world_config(path)
     assert_one_line_naming(caught.value, key)
+
+
+def test_yaml_merge_keys_work_and_their_keys_may_be_overridden(tmp_path):
+    path = tmp_path / "world.yaml"
+    path.write_text("bat: {<<: {length: 3, angle_min: -0.4}, length: 4}\n")
+    bat = load_world_config(path).bat
+    assert (bat.length, bat.angle_min) == (4.0, -0.4)
+
+
+@settings(max_examples=300, deadline=None)
+@given(edits=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 3),
+                                st.sampled_from(list("[]{}:,-#&*!|>'\"%@?<~ \t\n.x0"))),
+                      min_size=1, max_size=4))
+def test_a_garbled_world_file_loads_or_is_one_line(tmp_path_factory, edits):
+    """Characters inserted into and cut from the default file's text: whatever YAML makes of
+    it, the result loads or is one line of ConfigError, never another exception."""
+    text = WORLD_FILE.read_text()
+    for where, cut, character in edits:
+        at = int(where * len(text))
+        text = text[:at] + character + text[at + cut:]
+    path = tmp_path_factory.mktemp("garbled") / "world.yaml"
+    path.write_text(text)
+    try:
+        load_world_config(path)
+    except ConfigError as error:
+        assert str(error) and "\n" not in str(error), repr(str(error))
 
 
 def test_a_number_typed_without_a_dot_says_how_to_write_it():
