@@ -399,8 +399,10 @@ class _UniqueKeyLoader(yaml.SafeLoader):
             if key_node.tag == "tag:yaml.org,2002:merge":
                 continue  # "<<: *defaults" merges keys that the mapping's own may override
             key = self.construct_object(key_node, deep=True)
-            if isinstance(key, (list, dict)):
-                continue  # not a key at all: the base class refuses it ("unhashable key")
+            try:
+                hash(key)
+            except TypeError:
+                continue  # a list, mapping or set: the base class refuses it ("unhashable key")
             if key in seen:
                 raise yaml.constructor.ConstructorError(
                     None, None, f"the key {key!r} is given twice", key_node.start_mark)

@@ -96,6 +96,7 @@ def test_issue_13s_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     ("serve: {speed_range: [0.5]}\n", "serve.speed_range"),
     ("serve: {x_range: [9.0, 10.0]}\n", "serve.x_range must be within the walls"),
     ("? [a, b]\n: 1\n", "unhashable key"),
+    ("? !!set {a}\n: 1\n", "unhashable key"),
     ("\xff\n", "not UTF-8"),
     ("drain_height: 4.0\n", "serve.y_range must be above drain_height"),
 ])
