@@ -343,12 +343,15 @@ def _key_path(prefix: str, key) -> str:
 
 def _plain(value):
     """YAML's lists as tuples (the dataclasses are frozen and hashable), integers as floats
-    (users type ``2`` for 2.0); anything else as it is, for ``validate()`` to judge."""
+    (users type ``2`` for 2.0); anything else as it is, for ``validate()`` to judge. One level
+    only: no value of the file is a list of lists (and a list may hold itself, ``&a [*a]``)."""
     if isinstance(value, list):
-        return tuple(_plain(v) for v in value)
-    if type(value) is int and is_number(value):
-        return float(value)
-    return value
+        return tuple(_plain_number(v) for v in value)
+    return _plain_number(value)
+
+
+def _plain_number(value):
+    return float(value) if type(value) is int and is_number(value) else value
 
 
 def _build(cls, data, path: str):
@@ -442,6 +445,8 @@ def load_world_config(path: str | Path | None = None) -> WorldConfig:
         data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as error:
         raise ConfigError(f"{path} is not valid YAML: {_yaml_problem(error)}") from None
+    except RecursionError:  # PyYAML's parser recurses once per level of nesting
+        raise ConfigError(f"{path} is nested too deeply to be a world file") from None
     return world_config_from_dict(data)
 
 

@@ -97,6 +97,9 @@ def test_issue_13s_bad_files_are_one_line_naming_the_key(tmp_path, text, key):
     ("serve: {x_range: [9.0, 10.0]}\n", "serve.x_range must be within the walls"),
     ("? [a, b]\n: 1\n", "unhashable key"),
     ("? !!set {a}\n: 1\n", "unhashable key"),
+    ("gravity: &itself [*itself, 1]\n", "gravity must be a pair"),
+    ("gravity: " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ("goal: {deltas: [[0.1], 0.2]}\n", "goal.deltas[0]"),
     ("\xff\n", "not UTF-8"),
     ("drain_height: 4.0\n", "serve.y_range must be above drain_height"),
 ])
