@@ -441,6 +441,8 @@ def load_world_config(path: str | Path | None = None) -> WorldConfig:
         raise ConfigError(f"cannot read world config {path}: {error.strerror}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"cannot read world config {path}: not UTF-8 text") from None
+    except ValueError as error:  # a path the system cannot take ("embedded null byte")
+        raise ConfigError(f"cannot read world config {str(path)!r}: {error}") from None
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as error:

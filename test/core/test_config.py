@@ -115,6 +115,10 @@ def test_bad_world_values_name_the_key(data, culprit):
 def test_unreadable_world_file_is_one_clear_error(tmp_path):
     with pytest.raises(ConfigError, match="cannot read"):
         load_world_config(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match="cannot read.*embedded null byte"):
+        load_world_config(f"{tmp_path}/a\0b.yaml")
+    with pytest.raises(ConfigError, match="cannot read.*Is a directory"):
+        load_world_config(tmp_path)
     broken = tmp_path / "broken.yaml"
     broken.write_text("bat: [unclosed")
     with pytest.raises(ConfigError, match="not valid YAML"):
