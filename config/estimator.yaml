@@ -6,13 +6,11 @@ estimator:
   ros__parameters:
     particle_count: 2000
     process_noise_stddev: 0.0001
-    measurement_noise_stddev: 0.1
     likelihood_floor: 0.001
     resample_threshold: 0.5
     resampling: systematic
-    roughening: 0.2
+    roughening: 0.6
     roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
-    shape_switch_probability: 0.2
     recovery_slow_rate: 0.01
     recovery_fast_rate: 0.1
     recovery_ratio: 0.5

@@ -16,7 +16,6 @@ from planar_batting_ros.core.camera import CameraReading
 
 BAT_JOINT = "bat_joint"
 WORLD_FRAME = "world"
-CAMERA_FRAME = "camera"
 
 EVENT_KINDS = {rig.IMPACT_BAT: WorldEvent.KIND_IMPACT_BAT,
                rig.IMPACT_WALL: WorldEvent.KIND_IMPACT_WALL,
@@ -111,10 +110,12 @@ def bat_joint(msg: JointState) -> tuple[float, float] | None:
     return float(msg.position[i]), float(velocity)
 
 
-def camera_segment(reading: CameraReading, stamp: float, noise_stddev: float) -> CameraSegment:
+def camera_segment(reading: CameraReading, stamp: float, noise_stddev: float,
+                   camera_name: str) -> CameraSegment:
+    """A segment of the camera called ``camera_name`` (its ``header.frame_id``)."""
     msg = CameraSegment()
     msg.header.stamp = to_time(stamp)
-    msg.header.frame_id = CAMERA_FRAME
+    msg.header.frame_id = camera_name
     msg.visible = bool(reading.visible)
     msg.u_min = float(reading.u_min) if msg.visible else math.nan
     msg.u_max = float(reading.u_max) if msg.visible else math.nan

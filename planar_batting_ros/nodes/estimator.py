@@ -1,9 +1,17 @@
-"""estimator: the particle filter. ``camera/segment`` + ``joint_states`` -> the belief.
+"""estimator: the particle filter. ``camera/<name>/segment`` of every camera of the world file,
+and ``joint_states`` -> the belief.
 
-Every camera segment is one filter update (:class:`~planar_batting_ros.core.estimator.
-ParticleFilter`): the particles are moved by the shared simulator with the bat's motion taken
-from the joint states received so far, weighted by the segment, and summarised. Per update it
-publishes, stamped with the segment's stamp:
+The segments of one stamp, one per camera, are one filter update
+(:class:`~planar_batting_ros.core.estimator.ParticleFilter`): the particles are moved by the
+shared simulator with the bat's motion taken from the joint states received so far, weighted by
+every camera's segment with that camera's model, and summarised. The segments are gathered by
+stamp (:class:`~planar_batting_ros.core.stamp_sync.StampSynchronizer`): a stamp is fused as soon
+as every camera's segment of it is in, or the cameras missing from it have moved past it or
+gone silent (no segment for ``camera_silence`` seconds of wall time); a camera that stops
+costs its information and that latency. When sim time jumps back
+(world_sim restarted, a looping replay) by more than ``JUMP_BACK`` the filter, the bat's track
+and the pending segments start afresh, as tf2 buffers do. Per update it publishes, stamped
+with the segments' stamp:
 
 - ``estimator/particles`` (ParticleSet, every particle) and ``estimator/particle_poses``
   (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at
@@ -27,6 +35,7 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
 from planar_batting_msgs.msg import Belief, CameraSegment, ParticleSet
+from rclpy.clock import Clock
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -35,8 +44,10 @@ from planar_batting_ros.core.estimator import PARAMETERS, EstimatorConfig, Parti
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.stamp_sync import NANOSECONDS, StampSynchronizer
 from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.camera import segment_topic
 from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
     declare,
@@ -46,6 +57,8 @@ from planar_batting_ros.nodes.common import (
 )
 
 STRUCTURAL = {"particle_count", "max_prediction_step", "random_seed"}
+# A stamp this far before the newest one seen means sim time went back, not a late message [s].
+JUMP_BACK = 0.5
 DESCRIPTIONS = {
     "resampling": "resampling scheme: systematic or multinomial",
     "roughening_floor": "roughening floors: x, y [m], phi [rad], vx, vy [m/s], omega [rad/s]",
@@ -74,9 +87,6 @@ class Estimator(Node):
     NODE_NAME = "estimator"
 
     def __init__(self, **kwargs):
-        # Compiled (or loaded) before the node joins the graph, not at its first frame or
-        # contact: a node matched but busy in its constructor overflows its inputs' history.
-        compile_kernels()
         super().__init__(self.NODE_NAME, **kwargs)
         path = declare(self, "world_config", default_config_path("world.yaml"),
                        "path of the world YAML (the filter's physics and camera)",
@@ -89,12 +99,22 @@ class Estimator(Node):
                        low=0.1, high=1000.0)
         self.pose_array_period = 1.0 / rate
         self.next_pose_array = -float("inf")
+        silence = declare(self, "camera_silence", 0.25,
+                          "wall seconds without a segment after which a camera counts as "
+                          "stopped and stamps are fused without it [s]", low=0.001,
+                          high=60.0, read_only=True)
         config = declare_estimator_parameters(self)
         world = load_world_config(path)
-        simulator = Simulator(world, ShapeCatalog(density=world.density))
-        rng = np.random.default_rng(seeded_sequence(config.random_seed))
-        self.filter = ParticleFilter(config, world, simulator, rng)
-        self.track = JointTrack()
+        # Compiled (or loaded) once the parameters and the world file are good (a bad one
+        # fails at once) and before any subscription, not at the first frame or contact: a
+        # node matched but busy in its constructor overflows its inputs' history.
+        compile_kernels()
+        self.config, self.world = config, world
+        self.simulator = Simulator(world, ShapeCatalog(density=world.density))
+        self.seeds = seeded_sequence(config.random_seed)
+        self.cameras = [camera.name for camera in world.cameras]
+        self.sync = StampSynchronizer(len(self.cameras), silence)
+        self._start_afresh()
         self.latencies: list[float] = []
         self.particles_pub = self.create_publisher(ParticleSet, "estimator/particles",
                                                    SENSOR_QOS)
@@ -104,20 +124,56 @@ class Estimator(Node):
         self.best_pub = self.create_publisher(PoseWithCovarianceStamped, "estimator/best_pose",
                                               SENSOR_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
-        self.create_subscription(CameraSegment, "camera/segment", self._on_segment,
-                                 SENSOR_QOS)
-        self.get_logger().info(f"estimator: {config.particle_count} particles, "
-                               f"seed {config.random_seed}")
+        for index, name in enumerate(self.cameras):
+            self.create_subscription(CameraSegment, segment_topic(name),
+                                     lambda msg, k=index: self._on_segment(k, msg), SENSOR_QOS)
+        # On the wall clock: a camera's silence is wall time, whatever sim time does.
+        self.create_timer(silence / 4, self._expire, clock=Clock())
+        self.get_logger().info(f"estimator: {config.particle_count} particles, cameras "
+                               f"{', '.join(self.cameras)}, seed {config.random_seed}")
+
+    def _start_afresh(self) -> None:
+        """A new filter (its draws from the next stream of the seed), bat track and
+        synchronizer: at start-up, and when sim time jumps back."""
+        rng = np.random.default_rng(self.seeds.spawn(1)[0])
+        self.filter = ParticleFilter(self.config, self.world, self.simulator, rng)
+        self.track = JointTrack()
+        self.sync.reset()
+        self.newest: dict[str, float] = {}
+
+    def _saw(self, stream: str, stamp: float) -> None:
+        """Start afresh if ``stamp`` says sim time went back in ``stream`` (the joint states or
+        one camera's segments: each arrives in order, but one may lag the others by seconds on
+        a loaded machine); remember each stream's newest stamp."""
+        newest = self.newest.get(stream, -float("inf"))
+        if stamp < newest - JUMP_BACK:
+            self.get_logger().warning(f"sim time went back from {newest:.3f} s to "
+                                      f"{stamp:.3f} s ({stream}): starting the filter afresh")
+            self._start_afresh()
+        self.newest[stream] = max(self.newest.get(stream, -float("inf")), stamp)
 
     def _on_joint(self, msg: JointState) -> None:
         joint = conversions.bat_joint(msg)
         if joint is not None:
-            self.track.add(conversions.to_seconds(msg.header.stamp), *joint)
+            stamp = conversions.to_seconds(msg.header.stamp)
+            self._saw("joint_states", stamp)
+            self.track.add(stamp, *joint)
 
-    def _on_segment(self, msg: CameraSegment) -> None:
+    def _on_segment(self, camera: int, msg: CameraSegment) -> None:
+        self._saw(self.cameras[camera], conversions.to_seconds(msg.header.stamp))
+        stamp_ns = msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec
+        for released in self.sync.add(camera, stamp_ns, conversions.camera_reading(msg),
+                                      time.monotonic()):
+            self._update(*released)
+
+    def _expire(self) -> None:
+        for released in self.sync.expire(time.monotonic()):
+            self._update(*released)
+
+    def _update(self, stamp_ns: int, readings: list) -> None:
         received = time.perf_counter()
-        stamp = conversions.to_seconds(msg.header.stamp)
-        summary = self.filter.update(conversions.camera_reading(msg), stamp, self.track)
+        stamp = stamp_ns / NANOSECONDS
+        summary = self.filter.update(readings, stamp, self.track)
         if summary is None:
             self.get_logger().warning(f"dropped a segment stamped {stamp:.3f} s, not after the "
                                    f"last ({self.filter.dropped_count} so far)",
@@ -145,7 +201,8 @@ class Estimator(Node):
             print(f"estimator: {len(ms)} updates, processing p50 {np.median(ms):.1f} ms, "
                   f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms, "
                   f"{self.filter.rejected_count} readings rejected, "
-                  f"{self.filter.dropped_count} dropped", file=sys.stderr, flush=True)
+                  f"{self.filter.dropped_count} stamps dropped, {self.sync.late_count} "
+                  f"segments too late to fuse", file=sys.stderr, flush=True)
 
 
 def main(args=None):

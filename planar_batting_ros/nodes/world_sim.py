@@ -57,9 +57,6 @@ class WorldSim(Node):
     NODE_NAME = "world_sim"
 
     def __init__(self, **kwargs):
-        # Compiled (or loaded) before the node joins the graph, not at its first frame or
-        # contact: a node matched but busy in its constructor overflows its inputs' history.
-        compile_kernels()
         super().__init__(self.NODE_NAME, **kwargs)
         path = declare(self, "world_config", default_config_path("world.yaml"),
                        "path of the world YAML (table, bat, goal, camera, serve)", read_only=True)
@@ -90,6 +87,10 @@ class WorldSim(Node):
             raise ConfigError("parameter 'use_sim_time' must be false for world_sim: "
                               "it is the clock")
         config = load_world_config(path)
+        # Compiled (or loaded) once the parameters and the world file are good (a bad one
+        # fails at once) and before any subscription, not at the first frame or contact: a
+        # node matched but busy in its constructor overflows its inputs' history.
+        compile_kernels()
         self.rig = SimulatedRig(config, seed=seeded_sequence(seed), impact_noise=impact_noise,
                                 physics_period=1.0 / physics_rate)
         self.command = (self.rig.joint.theta, 0.0)

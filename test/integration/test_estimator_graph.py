@@ -1,4 +1,5 @@
-"""The estimator node in the rig's graph: one belief per camera segment, consistent contents."""
+"""The estimator node in the rig's graph with every camera: one belief per frame (the frame's
+segments of both cameras fused), consistent contents."""
 
 import math
 import time
@@ -8,9 +9,12 @@ from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
 from planar_batting_msgs.msg import Belief, CameraSegment, ObjectState, ParticleSet
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.camera import segment_topic
 
-PARTICLES = 500
+CAMERAS = [c.name for c in WorldConfig().cameras]
+PARTICLES = 504  # 72 pose hypotheses of seven shapes
 SIM_SECONDS = 4.0
 
 
@@ -19,7 +23,7 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
     got = {name: [] for name in ("segments", "beliefs", "particles", "poses", "best", "truth")}
     subscriptions = {}
-    for topic, kind, name in [("camera/segment", CameraSegment, "segments"),
+    for topic, kind, name in [(segment_topic(CAMERAS[0]), CameraSegment, "segments"),
                               ("estimator/belief", Belief, "beliefs"),
                               ("estimator/particles", ParticleSet, "particles"),
                               ("estimator/particle_poses", PoseArray, "poses"),
@@ -29,12 +33,16 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     ros_graph.start_executable("estimator", [
         "--ros-args", "-p", f"particle_count:={PARTICLES}", "-p", "random_seed:=2",
         "-p", "pose_array_size:=50"])
-    ros_graph.start_executable("camera")
-    ros_graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+    for camera in CAMERAS:
+        ros_graph.start_executable("camera", ["--ros-args", "-r", f"__node:=camera_{camera}",
+                                              "-p", f"camera_name:={camera}"],
+                                   name=f"camera_{camera}")
+    ros_graph.wait_for_nodes(["estimator"] + [f"camera_{c}" for c in CAMERAS], timeout=60)
     # Every reader (ours and the nodes') must be there before sim time starts, and ours of the
     # running nodes' topics matched to their publishers (a message written before the match is
     # lost); world_sim waits for its own topics' matches itself.
-    readers = {"camera/segment": 2, "world/object_state": 2, "joint_states": 1}
+    readers = {segment_topic(CAMERAS[0]): 2, "world/object_state": 1 + len(CAMERAS),
+               "joint_states": 1, **{segment_topic(c): 1 for c in CAMERAS[1:]}}
     running = [t for t in subscriptions if t.startswith(("camera/", "estimator/"))]
     assert rclpy_node.spin_until(lambda: all(
         node.count_subscribers(t) >= n for t, n in readers.items()) and all(
@@ -43,7 +51,7 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     ros_graph.start_executable("world_sim", [
         "--ros-args", "-p", "random_seed:=4", "-p", f"duration:={SIM_SECONDS}",
         "-p", "wait_for_subscribers:="
-              "[camera/segment, estimator/belief, world/object_state=2, joint_states]"])
+              f"[estimator/belief, world/object_state={1 + len(CAMERAS)}, joint_states]"])
 
     def last_segment_answered():
         if not got["segments"] or not got["beliefs"]:
@@ -63,7 +71,14 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
 
     segment_stamps = [conversions.to_seconds(m.header.stamp) for m in got["segments"]]
     belief_stamps = [conversions.to_seconds(m.header.stamp) for m in got["beliefs"]]
-    assert belief_stamps == segment_stamps  # one belief per segment, in order, same stamp
+    # One belief per frame, in order, with the frame's stamp (both cameras image the same
+    # instants, and the estimator fuses them). This process may be starved on a loaded
+    # machine and miss some of the camera's segments (the camera keeps the last 100 for a
+    # slow reader), never the estimator's fusion of them.
+    assert np.all(np.diff(belief_stamps) > 0)
+    assert set(segment_stamps) <= set(belief_stamps), ros_graph.report()
+    frames = SIM_SECONDS * WorldConfig().cameras[0].rate
+    assert len(belief_stamps) >= frames - 2, ros_graph.report()
     assert len(got["particles"]) == len(got["beliefs"]) == len(got["best"])
     # The PoseArray (for viewers) comes at its default 10 Hz of sim time.
     pose_stamps = np.array([conversions.to_seconds(m.header.stamp) for m in got["poses"]])
