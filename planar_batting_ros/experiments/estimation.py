@@ -94,8 +94,12 @@ OBSERVER_SPACING = 0.2  # [m per screen unit]
 OBSERVER_POINTS = 250_000
 LOCAL_HALF_WIDTH = 0.25  # [m]
 EDGE_WEIGHT = 1e-6
-# Monte Carlo samples per shape of the observer knowing the serve's state (--shape-samples)
-SHAPE_OBSERVER_SAMPLES = 256
+# Monte Carlo samples per shape of the observer knowing the serve's state (--shape-samples).
+# In flight its samples are all alike and its posterior exact; after a bounce seen by cameras
+# of noise 0.01 the readings pin the impact noise far inside its spread, and the evidence is
+# carried by the few samples nearest the truth: on seed 0's first serve (a disk), 3 s after its
+# bounce, 256 and 1024 samples scored the true shape -7.2 bits, 2048 +2.2 and 4096 +1.9.
+SHAPE_OBSERVER_SAMPLES = 2048
 # Lowest posterior of the true shape the log score counts: a shape left without particles
 # would score minus infinity; this caps the penalty of one serve at log2(7e-3) = -7.2 bits.
 SCORE_FLOOR = 1e-3
