@@ -2,15 +2,16 @@
 
 ``python -m planar_batting_ros.bench.estimator_latency [--particles 2000 20000] [--seconds 20]``
 
-For each particle count, world_sim, camera and estimator run as real processes on this host
-(their own ROS domain, localhost-only discovery) at real time; a probe node in this process
-subscribes to ``camera/segment`` and ``estimator/belief`` and notes when each arrives (one
-clock, this process's). The latency of a frame is the arrival of its belief minus the arrival of
-its segment; frames whose belief never came are counted as missed. A node that keeps up at
-50 Hz has a p95 below the 20 ms between frames and misses none. Frames later than those 20 ms
-are counted, with the longest run of them in a row: isolated slow updates give short runs, a
-stall or a queue long ones. Where the longest run began and its latencies are printed too: a
-queue behind slow updates drains frame by frame, a delay in transport stays flat.
+For each particle count, world_sim, one camera per camera of the world and the estimator run as
+real processes on this host (their own ROS domain, localhost-only discovery) at real time; a
+probe node in this process subscribes to every ``camera/<name>/segment`` and to
+``estimator/belief`` and notes when each arrives (one clock, this process's). The latency of a
+frame is the arrival of its belief minus the arrival of the last of its segments; frames whose
+belief never came are counted as missed. A node that keeps up at 50 Hz has a p95 below the 20 ms
+between frames and misses none. Frames later than those 20 ms are counted, with the longest run
+of them in a row: isolated slow updates give short runs, a stall or a queue long ones. Where the
+longest run began and its latencies are printed too: a queue behind slow updates drains frame by
+frame, a delay in transport stays flat.
 """
 
 from __future__ import annotations
@@ -36,7 +37,11 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
-    arrivals = {"segment": {}, "belief": {}}
+    from planar_batting_ros.core.config import WorldConfig
+    from planar_batting_ros.nodes.camera import segment_topic
+
+    cameras = [c.name for c in WorldConfig().cameras]
+    arrivals = {name: {} for name in [*cameras, "belief"]}
 
     def note(kind):
         def callback(msg):
@@ -49,8 +54,9 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
                signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"latency_probe_{particles}", context=context)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    probes = [node.create_subscription(CameraSegment, "camera/segment", note("segment"), qos),
-              node.create_subscription(Belief, "estimator/belief", note("belief"), qos)]
+    probes = [node.create_subscription(CameraSegment, segment_topic(name), note(name), qos)
+              for name in cameras]
+    probes.append(node.create_subscription(Belief, "estimator/belief", note("belief"), qos))
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
@@ -59,8 +65,11 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
             graph.start_executable("estimator", ["--ros-args", "-p",
                                                  f"particle_count:={particles}", "-p",
                                                  "random_seed:=2"])
-            graph.start_executable("camera")
-            graph.wait_for_nodes(["estimator", "camera"], timeout=60)
+            for name in cameras:
+                graph.start_executable("camera", ["--ros-args", "-r", f"__node:=camera_{name}",
+                                                  "-p", f"camera_name:={name}"],
+                                       name=f"camera_{name}")
+            graph.wait_for_nodes(["estimator"] + [f"camera_{n}" for n in cameras], timeout=60)
             # Sim time starts only when the probe's own subscriptions are matched: frames
             # written before the match would be lost to it.
             matched_by = time.monotonic() + 30
@@ -69,12 +78,13 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
                 executor.spin_once(timeout_sec=0.05)
             graph.start_executable("world_sim", [
                 "--ros-args", "-p", f"duration:={seconds}", "-p",
-                "wait_for_subscribers:=[world/object_state, camera/segment, estimator/belief]"])
+                f"wait_for_subscribers:=[world/object_state={1 + len(cameras)}, "
+                "estimator/belief]"])
             deadline = time.monotonic() + seconds + 60
             while time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
                 graph.raise_if_any_died()
-                if len(arrivals["segment"]) >= seconds * 50 - 1:
+                if min(len(arrivals[n]) for n in cameras) >= seconds * 50 - 1:
                     break
             end = time.monotonic() + 2.0  # let the last beliefs arrive
             while time.monotonic() < end:
@@ -86,8 +96,10 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
         executor.shutdown()
         node.destroy_node()
         context.try_shutdown()
-    frames = sorted(arrivals["segment"])
-    latency = np.array([arrivals["belief"][s] - arrivals["segment"][s] for s in frames
+    # A frame's segments are in once both cameras' have come: latency from the later one.
+    frames = sorted(set.intersection(*(set(arrivals[n]) for n in cameras)))
+    arrived = {s: max(arrivals[n][s] for n in cameras) for s in frames}
+    latency = np.array([arrivals["belief"][s] - arrived[s] for s in frames
                         if s in arrivals["belief"]])
     late = latency > FRAME_PERIOD
     # Longest run of consecutive late frames: the run lengths between the on-time ones.

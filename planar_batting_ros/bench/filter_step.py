@@ -2,15 +2,15 @@
 
 ``python -m planar_batting_ros.bench.filter_step [--counts 200 2000 20000] [--repeats 15]``
 
-The inputs are real: for each particle count a seeded headless run (rig, camera model, filter)
-goes for ``--warmup`` sim seconds, so the set is what the filter holds mid-serve; then the next
-update (prediction over one 20 ms frame with the measured bat, likelihood of the frame's
-reading, summaries, resampling when due) is timed ``--repeats`` times from that same state
-(median reported), back to back and again "paced", each repeat after the idle time the node has
-between two camera frames (the kernels' threads fall asleep then, and their waking costs). With
-the default 3 s that state is just after a bat impact, the expensive case; the run's own
-updates (flight, impacts, the first frames' draws) are reported too, as their median, 95th
-percentile and maximum. The baseline is a straightforward per-particle Python loop over the
+The inputs are real: for each particle count a seeded headless run (rig, cameras, filter) goes
+for ``--warmup`` sim seconds, so the set is what the filter holds mid-serve; then the next
+update (prediction over one 20 ms frame with the measured bat, likelihood of every camera's
+reading of the frame, summaries, resampling when due) is timed ``--repeats`` times from that
+same state (median reported), back to back and again "paced", each repeat after the idle time
+the node has between two camera frames (the kernels' threads fall asleep then, and their waking
+costs). With the default 3 s that state is just after a bat impact, the expensive case; the
+run's own updates (flight, impacts, the first frames' draws) are reported too, as their median,
+95th percentile and maximum. The baseline is a straightforward per-particle Python loop over the
 same work on the same particles (the simulator, the projection and the likelihood called with
 one particle at a time), timed on a subset and reported per particle. Figures are ratios
 measured in the same run, since the machine is shared.
@@ -19,7 +19,7 @@ measured in the same run, since the machine is shared.
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import copy
 import sys
 import time
 
@@ -56,17 +56,17 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     run = run_lockstep(world, EstimatorConfig(particle_count=count, random_seed=seed), warmup,
                        seed)
     pf, track = run.estimator, run.track
-    reading = run.frames[-1].reading
+    readings = run.frames[-1].readings
     saved = (pf.particles.copy(), pf.log_weights.copy(), pf.time,
-             dataclasses.replace(pf._recovery))
-    stamp = pf.time + 1.0 / world.camera.rate
+             copy.deepcopy((pf._recovery, pf._track, pf.frames)))
+    stamp = pf.time + 1.0 / world.cameras[0].rate
 
     def restore():
         pf.particles, pf.log_weights, pf.time = saved[0].copy(), saved[1].copy(), saved[2]
-        pf._recovery = dataclasses.replace(saved[3])
+        pf._recovery, pf._track, pf.frames = copy.deepcopy(saved[3])
 
     def vectorized():
-        pf.update(reading, stamp, track)
+        pf.update(readings, stamp, track)
 
     vector_seconds = _median_seconds(vectorized, repeats, setup=restore)
     paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE, restore)
@@ -85,10 +85,12 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     def per_particle():
         for one in copies:
             pf.simulator.step(one, motion, pf.rng, pf.config.process_noise_stddev)
-            u_low, u_high, in_front = camera_model.project(pf.shapes, one, pf.camera,
-                                                           pf.projection_iterations)
-            camera_model.log_likelihood(reading, u_low, u_high, in_front, pf.camera,
-                                        pf.config.likelihood_floor)
+            for camera, reading, iterations in zip(pf.cameras, readings,
+                                                   pf.projection_iterations):
+                u_low, u_high, in_front = camera_model.project(pf.shapes, one, camera,
+                                                               iterations)
+                camera_model.log_likelihood(reading, u_low, u_high, in_front, camera,
+                                            pf.config.likelihood_floor)
 
     loop_seconds = _median_seconds(per_particle, max(1, repeats // 5),
                                    setup=fresh_copies) / subset * count

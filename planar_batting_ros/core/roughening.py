@@ -21,7 +21,10 @@ hypotheses.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from planar_batting_ros.core.state import BodyState
 
@@ -31,14 +34,45 @@ DIMENSIONS = 6
 def weighted_state_covariance(particles: BodyState, weights: np.ndarray) -> np.ndarray:
     """(6, 6) weighted covariance of (x, y, phi, vx, vy, omega), the angle circular.
 
-    ``weights`` (N,) sum to one.
+    ``weights`` (N,) sum to one. Compiled: as numpy passes (complex exponentials of the
+    angles, a stacked copy of the states) it took 3-4 ms at N = 20,000 on a resampling frame.
     """
-    mean_angle = np.angle(np.sum(weights * np.exp(1j * particles.angle)))
-    offsets = np.angle(np.exp(1j * (particles.angle - mean_angle)))
-    states = np.column_stack([particles.position, offsets, particles.velocity,
-                              particles.angular_velocity])
-    centred = states - weights @ states
-    return (centred * weights[:, None]).T @ centred
+    return _covariance(np.ascontiguousarray(weights, dtype=float), particles.position,
+                       particles.angle, particles.velocity, particles.angular_velocity)
+
+
+@njit(cache=True)
+def _covariance(weights, position, angle, velocity, angular_velocity):
+    sine = cosine = 0.0
+    for i in range(len(weights)):
+        sine += weights[i] * math.sin(angle[i])
+        cosine += weights[i] * math.cos(angle[i])
+    centre = math.atan2(sine, cosine)
+    row = np.empty(DIMENSIONS)
+    mean = np.zeros(DIMENSIONS)
+    for i in range(len(weights)):
+        _state(position, angle, velocity, angular_velocity, centre, i, row)
+        mean += weights[i] * row
+    # Second pass about the mean: the one-pass formula loses the digits of a collapsed set.
+    covariance = np.zeros((DIMENSIONS, DIMENSIONS))
+    for i in range(len(weights)):
+        _state(position, angle, velocity, angular_velocity, centre, i, row)
+        row -= mean
+        for a in range(DIMENSIONS):
+            for b in range(a, DIMENSIONS):
+                covariance[a, b] += weights[i] * row[a] * row[b]
+    for a in range(DIMENSIONS):
+        for b in range(a):
+            covariance[a, b] = covariance[b, a]
+    return covariance
+
+
+@njit(cache=True, inline="always")
+def _state(position, angle, velocity, angular_velocity, centre, i, row):
+    offset = angle[i] - centre
+    row[0], row[1] = position[i, 0], position[i, 1]
+    row[2] = offset - 2.0 * math.pi * math.floor((offset + math.pi) / (2.0 * math.pi))
+    row[3], row[4], row[5] = velocity[i, 0], velocity[i, 1], angular_velocity[i]
 
 
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,

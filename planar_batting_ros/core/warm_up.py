@@ -2,7 +2,8 @@
 
 The narrow phase of the physics (:mod:`~planar_batting_ros.core.contact_geometry`), the support
 function and point distance (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the
-particle set's moments (:mod:`~planar_batting_ros.core.moments`), ballistic flight
+particle set's moments (:mod:`~planar_batting_ros.core.moments`) and covariance
+(:mod:`~planar_batting_ros.core.roughening`), ballistic flight
 (:mod:`~planar_batting_ros.core.flight`) and the impact law
 (:mod:`~planar_batting_ros.core.impact`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
@@ -21,6 +22,7 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.roughening import weighted_state_covariance
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -50,6 +52,7 @@ def compile_kernels() -> None:
     on_screen = camera.CameraReading(True, -0.1, 0.1)
     camera.image_log_likelihood(shapes, state, side, on_screen, camera.DEFAULT_FLOOR, 0)
     camera.log_likelihood(on_screen, *camera.project(shapes, state, side), side)
+    weighted_state_covariance(state, np.full(len(state), 1.0 / len(state)))
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))
     _compiled = True
