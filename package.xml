@@ -21,6 +21,9 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rmw_implementation</exec_depend>
   <exec_depend>planar_batting_msgs</exec_depend>
+  <!-- launch/planar_batting.launch.py (a real ROS install; not on PyPI, never installed here) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
