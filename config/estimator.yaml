@@ -20,4 +20,5 @@ estimator:
     prior_speed: 1.0
     prior_spin: 2.0
     max_prediction_step: 0.02
+    tempering_stages: 4
     random_seed: -1

@@ -91,6 +91,20 @@ SILHOUETTE_OFFSET = 0.06
 # Two rays crossing at less than this angle fix the range poorly: a fresh hypothesis is then
 # drawn along one camera's ray [rad].
 MIN_CROSSING = 0.2
+# A set is lost, whatever augmented MCL's averages say, when even its best particle's image is
+# far from a camera's on-screen readings: the short-term average (rate MISFIT_RATE a frame) of
+# that particle's chi-square, the squared endpoint errors in units of the noise, above
+# LOST_MISFIT. The truth's is chi-square with two degrees of freedom (mean 2); a set that
+# collapsed 0.2 m off the truth (which augmented MCL, whose long-term average then learns the
+# poor fit, never notices) has some 20.
+LOST_MISFIT = 6.0
+MISFIT_RATE = 0.2
+# Progressive correction: a frame's likelihood too sharp for the set (the pose hypotheses'
+# effective number would fall below resample_threshold * G) is applied in up to
+# tempering_stages steps, resampling and roughening between them, each step's exponent found
+# by TEMPERING_BISECTIONS bisections and at least MIN_TEMPERING_STEP of what is left.
+TEMPERING_BISECTIONS = 10
+MIN_TEMPERING_STEP = 0.05
 # Fresh hypotheses take their velocity from a fit of a free flight (gravity known) to the
 # crossings of the cameras' central rays over the last TRACK_WINDOW seconds, when at least
 # TRACK_FRAMES frames had one; the fit's standard error, floored at TRACK_VELOCITY_FLOOR,
@@ -119,6 +133,8 @@ PARAMETERS = {
     "prior_speed": ("velocity components of fresh particles in [-s, s] [m/s]", 0.0, 20.0),
     "prior_spin": ("spins of fresh particles in [-w, w] [rad/s]", 0.0, 50.0),
     "max_prediction_step": ("longest physics step of the prediction [s]", 1e-3, 0.1),
+    "tempering_stages": ("most steps a sharp frame's likelihood is applied in (1: at once)",
+                         1, 20),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
 
@@ -148,6 +164,10 @@ class EstimatorConfig:
     prior_speed: float = 1.0  # velocity components of fresh particles in [-s, s] [m/s]
     prior_spin: float = 2.0  # spins of fresh particles in [-w, w] [rad/s]
     max_prediction_step: float = 0.02  # [s]
+    # Steps of progressive correction (Oudjane and Musso): with two cameras of noise 0.01 one
+    # frame's likelihood is narrower than the spacing of a few hundred hypotheses, and applied
+    # at once it collapsed small sets onto one pose, off the truth and sure of it.
+    tempering_stages: int = 4
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
@@ -195,19 +215,27 @@ class Belief:
 
 @dataclass
 class _Recovery:
-    """Augmented MCL's likelihood averages for one camera."""
+    """Augmented MCL's likelihood averages for one camera, and the short-term average of how
+    far its best particle's image is from the readings (:data:`LOST_MISFIT`)."""
 
     slow: float = 0.0
     fast: float = 0.0
+    misfit: float = 0.0
     initialised: bool = field(default=False)
 
-    def deficit(self, mean_likelihood: float, config: EstimatorConfig) -> float:
-        """Fold in one mean likelihood; the fraction of the set to draw fresh."""
+    def deficit(self, mean_likelihood: float, misfit: float | None,
+                config: EstimatorConfig) -> float:
+        """Fold in one mean likelihood and the best particle's misfit (None: not measured);
+        the fraction of the set to draw fresh."""
         if not self.initialised:
             self.slow = self.fast = mean_likelihood
             self.initialised = True
         self.slow += config.recovery_slow_rate * (mean_likelihood - self.slow)
         self.fast += config.recovery_fast_rate * (mean_likelihood - self.fast)
+        if misfit is not None:
+            self.misfit += MISFIT_RATE * (misfit - self.misfit)
+        if self.misfit > LOST_MISFIT:
+            return config.max_injection
         if self.slow <= 0:
             return 0.0
         return min(config.max_injection,
@@ -288,15 +316,29 @@ class ParticleFilter:
         self._track.add(stamp, self._central_crossing(readings))
         # Log weights are kept normalised, so exp(log w + log p_k) sums to camera k's mean
         # likelihood of its reading under the set, which recovery follows.
-        posterior = self.log_weights.copy()
+        fused = np.zeros(len(self.particles))
         fraction = self.config.initial_injection if self.frames <= self.config.initial_frames \
             else 0.0
         for k in valid:
             log_likelihood = self._log_likelihood(k, readings[k])
             camera_evidence = _log_sum_exp(self.log_weights + log_likelihood)
-            fraction = max(fraction, self._recovery[k].deficit(math.exp(camera_evidence),
-                                                                self.config))
-            posterior += log_likelihood
+            fraction = max(fraction, self._recovery[k].deficit(
+                math.exp(camera_evidence), self._misfit(k, readings[k], log_likelihood),
+                self.config))
+            fused += log_likelihood
+        bat_angle = track.state_at(stamp)[0]
+        remaining = 1.0
+        for _ in range(self.config.tempering_stages - 1):
+            step = self._tempering_step(fused, remaining)
+            if step >= remaining:
+                break
+            self.log_weights += step * fused
+            self.log_weights -= _log_sum_exp(self.log_weights)
+            self._resample_set(self._pose_weights(np.exp(self.log_weights)), 0, readings,
+                               bat_angle)
+            remaining -= step
+            fused = sum(self._log_likelihood(k, readings[k]) for k in valid)
+        posterior = self.log_weights + remaining * fused
         log_evidence = _log_sum_exp(posterior)
         if not np.isfinite(log_evidence):
             # Impossible under every particle (only without a likelihood floor): readings
@@ -307,12 +349,34 @@ class ParticleFilter:
         weights = np.exp(self.log_weights)
         belief = self._summarise(stamp, weights=weights)
         injected = int(round(fraction * self.pose_count))
-        pose_weights = weights.reshape(self.pose_count, self.shape_count).sum(axis=1)
+        pose_weights = self._pose_weights(weights)
         if injected or 1.0 / np.sum(pose_weights ** 2) < (
                 self.config.resample_threshold * self.pose_count):
-            self._resample_set(pose_weights, injected, readings, track.state_at(stamp)[0])
+            self._resample_set(pose_weights, injected, readings, bat_angle)
             belief.resampled, belief.injected = True, injected * self.shape_count
         return belief
+
+    def _pose_weights(self, weights: np.ndarray) -> np.ndarray:
+        """(G,) each pose hypothesis's total weight."""
+        return weights.reshape(self.pose_count, self.shape_count).sum(axis=1)
+
+    def _tempering_step(self, log_likelihood: np.ndarray, remaining: float) -> float:
+        """The largest exponent ``b <= remaining`` of the likelihood after which the pose
+        hypotheses' effective number is still ``resample_threshold * G`` (by bisection)."""
+        target = self.config.resample_threshold * self.pose_count
+
+        def effective(step: float) -> float:
+            log_w = self.log_weights + step * log_likelihood
+            w = self._pose_weights(np.exp(log_w - log_w.max()))
+            return float(w.sum() ** 2 / np.sum(w * w))
+
+        if effective(remaining) >= target:
+            return remaining
+        low, high = 0.0, remaining
+        for _ in range(TEMPERING_BISECTIONS):
+            middle = 0.5 * (low + high)
+            low, high = (middle, high) if effective(middle) >= target else (low, middle)
+        return max(low, MIN_TEMPERING_STEP * remaining)
 
     def _predict(self, stamp: float, track: JointTrack) -> None:
         self.simulator.step_through(self.particles, track, self.time, stamp,
@@ -326,6 +390,17 @@ class ParticleFilter:
             return True
         a, b = float(reading.u_min), float(reading.u_max)
         return bool(np.isfinite(a) and np.isfinite(b) and -w <= a <= b <= w)
+
+    def _misfit(self, camera: int, reading: CameraReading, log_likelihood: np.ndarray
+                ) -> float | None:
+        """The best particle's chi-square for an on-screen reading: ``-2 log(p / p_peak)``,
+        ``p_peak = 1 / (2 pi sigma^2)`` the density's peak (twice it where the endpoints may
+        swap, so this is at most 2 log 2 below the truth); None for other readings."""
+        w = self.cameras[camera].screen_half_width
+        if not (bool(reading.visible) and -w < reading.u_min and reading.u_max < w):
+            return None
+        sigma = self.cameras[camera].noise_stddev
+        return float(-2.0 * (log_likelihood.max() + math.log(2.0 * math.pi * sigma * sigma)))
 
     def _log_likelihood(self, camera: int, reading: CameraReading) -> np.ndarray:
         return camera_model.image_log_likelihood(
