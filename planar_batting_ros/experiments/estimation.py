@@ -87,12 +87,12 @@ FOUND_TARGET = 0.9
 # noise (at 0.1, 0.02 m resolves its posterior: 0.01 m moved its bounds by at most 0.003 on
 # seeds 0, 1 and 3). Its prior is the serve's box when that grid has at most OBSERVER_POINTS
 # points; else (a precise camera) a box of LOCAL_HALF_WIDTH about the object's first frame,
-# many times the spread one frame of the cameras leaves (0.05 m with two cameras of noise
-# 0.01), which is an exact prior when the posterior's weight on its outer ring is negligible
+# ten times the posterior's spread after a second of frames (0.01 m with two cameras of
+# noise 0.01), which is an exact prior when the posterior's weight on its outer ring is negligible
 # (the command reports the largest, EDGE_WEIGHT at most).
 OBSERVER_SPACING = 0.2  # [m per screen unit]
 OBSERVER_POINTS = 250_000
-LOCAL_HALF_WIDTH = 0.25  # [m]
+LOCAL_HALF_WIDTH = 0.1  # [m]
 EDGE_WEIGHT = 1e-6
 # Monte Carlo samples per shape of the observer knowing the serve's state (--shape-samples).
 # In flight its samples are all alike and its posterior exact; after a bounce seen by cameras
@@ -100,6 +100,10 @@ EDGE_WEIGHT = 1e-6
 # carried by the few samples nearest the truth: on seed 0's first serve (a disk), 3 s after its
 # bounce, 256 and 1024 samples scored the true shape -7.2 bits, 2048 +2.2 and 4096 +1.9.
 SHAPE_OBSERVER_SAMPLES = 2048
+# [s] after the serve to which that observer runs: the last of SCORE_TIMES (its cost, 14,000
+# bodies a frame, is the command's largest); so its figures within BOUNCE_WINDOW of the first
+# impact exist only for serves whose first impact came within the first second
+OBSERVER_HORIZON = 4.0
 # Lowest posterior of the true shape the log score counts: a shape left without particles
 # would score minus infinity; this caps the penalty of one serve at log2(7e-3) = -7.2 bits.
 SCORE_FLOOR = 1e-3
@@ -281,10 +285,10 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
                      rng: np.random.Generator, samples: int = SHAPE_OBSERVER_SAMPLES) -> dict:
     """The two shape observers of :mod:`.information` on one serve: ``pose_known_time``, when
     the one knowing the pose identifies the shape within the impact-free flight (at most
-    SILHOUETTE_WINDOW); and of the one knowing the serve's state (run to the last of
-    SCORE_TIMES, or BOUNCE_WINDOW after the first impact, or the serve's end):
-    ``start_known_time`` and ``start_known_claim`` (within BOUNCE_WINDOW of the first impact,
-    nan / None without one), ``start_known_score`` at its end, ``window_top`` (its largest
+    SILHOUETTE_WINDOW); and of the one knowing the serve's state (run to OBSERVER_HORIZON
+    after the serve, or its end): ``start_known_time`` and ``start_known_claim`` (within
+    BOUNCE_WINDOW of the first impact, nan / None without an impact or when that window ends
+    after its run), ``start_known_score`` at its end, ``window_top`` (its largest
     posterior SHAPE_WINDOW after the serve) and ``scores`` (at SCORE_TIMES); ``samples`` per
     shape."""
     readings = [f.readings for f in frames]
@@ -292,9 +296,7 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
     pose_known = shape_posterior_knowing_the_pose(
         world, shapes, np.array([f.truth for f in frames])[window],
         [r for r, w in zip(readings, window) if w])
-    horizon = max(SCORE_TIMES[-1], SHAPE_WINDOW,
-                  first_impact + BOUNCE_WINDOW if math.isfinite(first_impact) else 0.0)
-    reach = elapsed <= horizon + 1e-9
+    reach = elapsed <= OBSERVER_HORIZON + 1e-9
     posterior = shape_posterior_knowing_the_start(
         Simulator(world, shapes), world, frames[0].truth, frames[0].time,
         np.array([f.time for f in frames])[reach], [r for r, w in zip(readings, reach) if w],
@@ -306,7 +308,7 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
             "scores": np.array([_at(elapsed[reach], shape_scores(posterior[:, shape],
                                                                  posterior.shape[1]), t)
                                 for t in SCORE_TIMES])}
-    if math.isfinite(first_impact):
+    if first_impact + BOUNCE_WINDOW <= min(OBSERVER_HORIZON, elapsed[-1]) + 1e-9:
         bounce = elapsed[reach] <= first_impact + BOUNCE_WINDOW
         seen["start_known_time"] = _first(elapsed[reach][bounce],
                                           posterior[bounce, shape] >= IDENTIFIED)
@@ -606,10 +608,12 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
             [b for r in records for b in r.impact_bounds])),
         "found": ("at most", _mean([r.rest_known_found_chance for r in reserves
                                     if not math.isnan(r.rest_known_found_chance)])),
-        "bounce_identified": ("observer knowing the serve's state", _fraction(
-            [r.start_known_shape_time <= r.first_impact + BOUNCE_WINDOW for r in bounced])),
+        "bounce_identified": ("observer knowing the serve's state (bounced in 1 s)", _fraction(
+            [r.start_known_shape_time <= r.first_impact + BOUNCE_WINDOW for r in bounced
+             if not math.isnan(r.start_known_shape_time)])),
         "bounce_score": ("the same observer", _mean(
-            [r.start_known_shape_score for r in bounced])),
+            [r.start_known_shape_score for r in bounced
+             if not math.isnan(r.start_known_shape_score)])),
         "first_claim_right": ("the same observer", _fraction(
             [r.start_known_claim_right for r in bounced
              if r.start_known_claim_right is not None])),
