@@ -4,13 +4,14 @@ Particles are 7-D states (x, y, phi, xdot, ydot, phidot, shape) in a
 :class:`~planar_batting_ros.core.state.BodyState`, arranged in *pose hypotheses*: each
 hypothesis is one pose (x, y, phi and their rates) weighed with every shape of the catalog, so
 the set holds ``G = particle_count // S`` hypotheses of ``S`` particles, particle ``g S + k``
-having shape ``k`` (a Rao-Blackwellised shape). In flight a hypothesis's members fly alike (the
-centre of mass's flight does not depend on the shape), so their weights differ only by how well
-each outline explains the silhouettes: the shape posterior is a paired comparison on the same
-poses, not the Monte Carlo luck of poses drawn independently for each shape (which made the
-posterior carried by particle counts overconfident and wrong). At impacts the members part, as
-their outlines touch differently. One update, :meth:`ParticleFilter.update`, folds in the
-readings of every camera taken at one stamp:
+having shape ``k`` (a Rao-Blackwellised shape); the members share the centre of mass's position
+and velocity, and each has an angle and spin of its own. In flight a hypothesis's members'
+centres of mass fly alike (the flight does not depend on the shape), so their weights differ
+only by how well each outline explains the silhouettes: the shape posterior is a paired
+comparison on the same tracks, not the Monte Carlo luck of poses drawn independently for each
+shape (which made the posterior carried by particle counts overconfident and wrong). At impacts
+the members part, as their outlines touch differently. One update,
+:meth:`ParticleFilter.update`, folds in the readings of every camera taken at one stamp:
 
 1. *Physical update* (Eq. (8)): the world's own :class:`Simulator` moves every particle with the
    bat's measured motion between the last stamp and this one (flight, wall and bat impacts), in
@@ -99,6 +100,9 @@ MIN_CROSSING = 0.2
 # poor fit, never notices) has some 20.
 LOST_MISFIT = 6.0
 MISFIT_RATE = 0.2
+# What a pose hypothesis's members share: the centre of mass's position and velocity (x, y,
+# vx, vy); each shape keeps an angle and a spin of its own.
+SHARED_COORDINATES = (0, 1, 3, 4)
 # Progressive correction: a frame's likelihood too sharp for the set (the pose hypotheses'
 # effective number would fall below resample_threshold * G) is applied in up to
 # tempering_stages steps, resampling and roughening between them, each step's exponent found
@@ -449,7 +453,7 @@ class ParticleFilter:
             return
         scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
-                self.rng, group=self.shape_count)
+                self.rng, group=self.shape_count, shared=SHARED_COORDINATES)
 
     # -- drawing hypotheses -----------------------------------------------------------------
 
@@ -471,11 +475,16 @@ class ParticleFilter:
         raise PlanarBattingError("could not place pose hypotheses clear of the walls and bat")
 
     def _with_every_shape(self, poses: BodyState) -> BodyState:
-        s = self.shape_count
-        return BodyState(np.repeat(poses.position, s, axis=0), np.repeat(poses.angle, s),
+        """Each pose's centre of mass and its velocity with every shape, each shape at an angle
+        and spin of its own from the prior: an angle means something else for each outline
+        (none for the disk), and a hypothesis chosen by one shape's silhouette would otherwise
+        hand the others an angle that fits none of theirs."""
+        s, n = self.shape_count, len(poses) * self.shape_count
+        spin = self.config.prior_spin
+        return BodyState(np.repeat(poses.position, s, axis=0),
+                         self.rng.uniform(-math.pi, math.pi, n),
                          np.repeat(poses.velocity, s, axis=0),
-                         np.repeat(poses.angular_velocity, s), np.tile(np.arange(s),
-                                                                       len(poses)))
+                         self.rng.uniform(-spin, spin, n), np.tile(np.arange(s), len(poses)))
 
     def _uniform_poses(self, n: int) -> BodyState:
         x_lo, x_hi, y_lo, y_hi = self.world.table_box()

@@ -76,7 +76,7 @@ def _state(position, angle, velocity, angular_velocity, centre, i, row):
 
 
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
-            rng: np.random.Generator, group: int = 1) -> None:
+            rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS))) -> None:
     """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
 
     Parameters
@@ -87,8 +87,11 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     scale : bandwidth per unit of the set's spread
     floor : (6,) least jitter per coordinate (x, y [m], phi [rad], vx, vy [m/s], omega [rad/s])
     rng : the source of the jitter
-    group : consecutive particles sharing one draw (a pose hypothesis weighed with every shape
-        keeps its members on the same pose); the count must be a multiple of it
+    group : consecutive particles sharing one draw of the coordinates ``shared`` (a pose
+        hypothesis weighed with every shape keeps its members' centres of mass together); the
+        count must be a multiple of it
+    shared : indices of the coordinates the members of a group share; the others get a draw
+        of their own per particle
     """
     if not len(particles):
         return
@@ -99,6 +102,9 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     factor = vectors * np.sqrt(np.maximum(values, 0.0))
     jitter = np.repeat(rng.standard_normal((len(particles) // group, DIMENSIONS)) @ factor.T,
                        group, axis=0)
+    own = [c for c in range(DIMENSIONS) if c not in shared]
+    if group > 1 and own:
+        jitter[:, own] = (rng.standard_normal((len(particles), DIMENSIONS)) @ factor.T)[:, own]
     particles.position += jitter[:, 0:2]
     particles.angle += jitter[:, 2]
     particles.velocity += jitter[:, 3:5]
