@@ -3,7 +3,8 @@
 #
 #   make install       venv + pinned requirements, msg_defs built into the venv, package installed
 #   make test          install, then pytest (lint included)
-#   make run           install, then bring the node graph up and down (planar_batting_ros.run)
+#   make run           install, then one trial of the whole graph: planar-batting run $(ARGS)
+#                      (e.g. make run ARGS="--duration 10 --strategy E")
 #   make colcon-check  build both packages with colcon, the venv as underlay (optional dev tool)
 #   make clean         remove build products (keeps .venv); make distclean also removes .venv
 #
@@ -47,8 +48,10 @@ install: $(STAMPS)/kernels
 test: install
 	$(VPY) -m pytest
 
+ARGS ?=
+
 run: install
-	$(VPY) -m planar_batting_ros.run
+	$(VENV)/bin/planar-batting run $(ARGS)
 
 $(STAMPS)/venv: requirements.txt tools/fix_ros_wheel_paths.py
 	@$(PYTHON) -c 'import sys; sys.exit(0 if (3, 11) <= sys.version_info[:2] <= (3, 13) else 1)' \

@@ -48,7 +48,7 @@ def source_config_path(name: str) -> Path:
         installed = Path(get_package_share_directory(PACKAGE)) / "config" / name
         if installed.is_file():
             return installed
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):  # OSError: no AMENT_PREFIX_PATH
         pass
     return Path(__file__).resolve().parents[1] / "config" / name
 

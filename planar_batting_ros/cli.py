@@ -20,6 +20,7 @@ from planar_batting_ros.errors import PlanarBattingError
 
 # name: (module with main(argv) -> int, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("planar_batting_ros.run", "the whole graph: one trial, recorded (make run)"),
 }
 
 

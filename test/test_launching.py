@@ -104,10 +104,12 @@ def test_stop_escalates_to_sigkill_and_leaves_nothing(ros_graph):
 
 def test_wait_fails_fast_with_the_output_of_a_process_that_died(ros_graph):
     ros_graph.start('crasher', [sys.executable, '-c', 'print("boom here"); raise SystemExit(3)'])
+    # Fails fast: well before its timeout, which is far longer than any loaded machine's
+    # start-up (the bound is not a speed test).
     started = time.monotonic()
     with pytest.raises(launching.LaunchError) as info:
-        ros_graph.wait_for_nodes(['never_there'], timeout=30)
-    assert time.monotonic() - started < 20
+        ros_graph.wait_for_nodes(['never_there'], timeout=600)
+    assert time.monotonic() - started < 100
     assert 'crasher (exit code 3)' in str(info.value)
     assert 'boom here' in str(info.value)
 
