@@ -36,10 +36,15 @@ ARGUMENTS = {
 def trial_options(values):
     """:class:`TrialOptions` from the launch arguments' strings (empty: not given)."""
     from planar_batting_ros.bringup import TrialOptions
+    from planar_batting_ros.errors import ConfigError
 
     def number(name, kind):
         text = values.get(name, "")
-        return kind(text) if text != "" else None
+        try:
+            return kind(text) if text != "" else None
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise ConfigError(f"launch argument {name} must be {what}, got {text!r}") from None
 
     return TrialOptions(
         strategy=values.get("strategy") or None, duration=number("duration", float),

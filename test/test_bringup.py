@@ -160,12 +160,18 @@ def fake_launch_modules():
     return modules
 
 
-def test_the_launch_file_starts_the_same_graph_with_the_same_arguments(monkeypatch):
+def load_launch_file(monkeypatch):
+    """The launch file as a module, over :func:`fake_launch_modules`."""
     for name, module in fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, module)
     spec = importlib.util.spec_from_file_location("planar_batting_launch", LAUNCH_FILE)
     launch_file = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(launch_file)
+    return launch_file
+
+
+def test_the_launch_file_starts_the_same_graph_with_the_same_arguments(monkeypatch):
+    launch_file = load_launch_file(monkeypatch)
     entities = launch_file.generate_launch_description()
     declared = [e.args[0] if e.args else e.kwargs["name"] for e in entities[:-1]]
     assert set(declared) == {"world", "strategy", "duration", "particles", "seed",
@@ -198,3 +204,11 @@ def test_run_yaml_is_a_ros_parameter_file_for_every_node():
     data = yaml.safe_load((ROOT / "config" / "run.yaml").read_text())
     assert {key.removeprefix("/**/") for key in data} == {
         "world_sim", "camera", "estimator", "planner", "bat_controller", "recorder"}
+
+
+def test_the_launch_file_refuses_a_bad_number_in_one_line(monkeypatch):
+    launch_file = load_launch_file(monkeypatch)
+    with pytest.raises(ConfigError, match="launch argument particles must be an integer"):
+        launch_file.trial_options({"particles": "many"})
+    with pytest.raises(ConfigError, match="unknown strategy"):
+        launch_file.trial_options({"strategy": "Z"})
