@@ -17,6 +17,8 @@ with the segments' stamp:
   (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at
   most ``pose_array_rate`` times per second of sim time: 500 Pose objects take ~8 ms to build
   and serialize, as long as a 2,000-particle update); both only while someone subscribes;
+- ``estimator/markers`` (visualization_msgs/MarkerArray: the best particle's outline and the
+  shown particles as points), at the same rate, only while someone subscribes;
 - ``estimator/belief`` (Belief) and ``estimator/best_pose``
   (geometry_msgs/PoseWithCovarianceStamped: the best particle with the set's position
   covariance).
@@ -38,6 +40,7 @@ from planar_batting_msgs.msg import Belief, CameraSegment, ParticleSet
 from rclpy.clock import Clock
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
 from planar_batting_ros.core.config import load_world_config
 from planar_batting_ros.core.estimator import PARAMETERS, EstimatorConfig, ParticleFilter
@@ -46,7 +49,7 @@ from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.stamp_sync import NANOSECONDS, StampSynchronizer
 from planar_batting_ros.core.warm_up import compile_kernels
-from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes import conversions, markers
 from planar_batting_ros.nodes.camera import segment_topic
 from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
@@ -123,6 +126,7 @@ class Estimator(Node):
         self.belief_pub = self.create_publisher(Belief, "estimator/belief", SENSOR_QOS)
         self.best_pub = self.create_publisher(PoseWithCovarianceStamped, "estimator/best_pose",
                                               SENSOR_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, "estimator/markers", SENSOR_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         for index, name in enumerate(self.cameras):
             self.create_subscription(CameraSegment, segment_topic(name),
@@ -185,13 +189,19 @@ class Estimator(Node):
             summary.best.as_matrix()[0], summary.position_covariance, stamp))
         if self.particles_pub.get_subscription_count():
             self.particles_pub.publish(conversions.particle_set(particles, weights, stamp))
-        if (self.pose_array_size and stamp >= self.next_pose_array
-                and self.poses_pub.get_subscription_count()):
+        viewers = (self.poses_pub.get_subscription_count()
+                   + self.marker_pub.get_subscription_count())
+        if self.pose_array_size and stamp >= self.next_pose_array and viewers:
             # Less a microsecond: stamps are sums of steps that carry rounding errors.
             self.next_pose_array = stamp + self.pose_array_period - 1e-6
             shown = slice(None, None, max(1, len(weights) // self.pose_array_size))
-            self.poses_pub.publish(conversions.pose_array(
-                particles.position[shown], particles.angle[shown], stamp))
+            if self.poses_pub.get_subscription_count():
+                self.poses_pub.publish(conversions.pose_array(
+                    particles.position[shown], particles.angle[shown], stamp))
+            if self.marker_pub.get_subscription_count():
+                self.marker_pub.publish(markers.estimator_markers(
+                    self.simulator.shapes, summary.best.as_matrix()[0],
+                    particles.position[shown], stamp))
         self.latencies.append(time.perf_counter() - received)
 
     def close(self) -> None:

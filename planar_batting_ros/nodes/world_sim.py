@@ -3,9 +3,11 @@
 Subscribes ``bat/joint_command`` (sensor_msgs/JointState setpoints: position, optional velocity,
 joint ``bat_joint``) and follows the newest one within the joint's position, velocity and
 acceleration limits: whatever it is told, it never exceeds them. Every physics period it
-publishes ``/clock``, ``joint_states``, ``world/object_state`` (our ObjectState, ``in_play`` false
-between a drain and the next serve), ``world/pose`` (geometry_msgs/PoseStamped for RViz and
-Foxglove, built only while it has a reader) and, as they happen, ``world/events``.
+publishes ``/clock``, ``joint_states``, ``world/object_state`` (our ObjectState, ``in_play``
+false between a drain and the next serve), ``world/pose`` (geometry_msgs/PoseStamped for RViz
+and Foxglove), ``world/markers`` (visualization_msgs/MarkerArray: walls, bat, goal and deltas,
+the true outline; at most 10 Hz of sim time) — both built only while they have a reader — and,
+as they happen, ``world/events``.
 
 The stepping runs in a thread of its own, every ``WALL_TICK`` of wall time; the executor is left
 with the bat commands. As an executor timer, each 5 ms tick cost about 1.3 ms of rclpy's
@@ -34,12 +36,13 @@ from planar_batting_msgs.msg import ObjectState, WorldEvent
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
 from planar_batting_ros.core.config import load_world_config
 from planar_batting_ros.core.rig import SimulatedRig
 from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.errors import ConfigError
-from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes import conversions, markers
 from planar_batting_ros.nodes.common import (
     CLOCK_QOS,
     EVENT_QOS,
@@ -51,6 +54,7 @@ from planar_batting_ros.nodes.common import (
 )
 
 WALL_TICK = 0.005  # [s] wall-clock period of the stepping thread
+MARKER_PERIOD = 0.1  # [s] of sim time between world/markers, for viewers
 
 
 class WorldSim(Node):
@@ -101,10 +105,12 @@ class WorldSim(Node):
         self.joint_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
         self.object_pub = self.create_publisher(ObjectState, "world/object_state", SENSOR_QOS)
         self.pose_pub = self.create_publisher(PoseStamped, "world/pose", SENSOR_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, "world/markers", SENSOR_QOS)
+        self._next_markers = 0.0
         self.event_pub = self.create_publisher(WorldEvent, "world/events", EVENT_QOS)
         self._own_publishers = {p.topic_name: p for p in (self.clock_pub, self.joint_pub,
                                                           self.object_pub, self.pose_pub,
-                                                          self.event_pub)}
+                                                          self.event_pub, self.marker_pub)}
         self.create_subscription(JointState, "bat/joint_command", self._on_command, EVENT_QOS)
         self._wall_start = None
         self._wait_start = time.monotonic()
@@ -197,6 +203,10 @@ class WorldSim(Node):
         # at 200 Hz it was a fifth of the node's publishing.
         if self.pose_pub.get_subscription_count():
             self.pose_pub.publish(conversions.pose_stamped(row, now))
+        if now >= self._next_markers and self.marker_pub.get_subscription_count():
+            self._next_markers = now + MARKER_PERIOD - 1e-6
+            self.marker_pub.publish(markers.world_markers(
+                rig.config, rig.shapes, rig.joint.theta, row if rig.in_play else None, now))
 
 
 def _wait_entries(entries: list[str]) -> dict[str, int]:

@@ -8,6 +8,7 @@ import numpy as np
 from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped
 from planar_batting_msgs.msg import Belief, CameraSegment, ObjectState, ParticleSet
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
@@ -21,14 +22,17 @@ SIM_SECONDS = 4.0
 def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     node = rclpy_node.node
     deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-    got = {name: [] for name in ("segments", "beliefs", "particles", "poses", "best", "truth")}
+    got = {name: [] for name in ("segments", "beliefs", "particles", "poses", "best", "truth",
+                                 "world_markers", "estimator_markers")}
     subscriptions = {}
     for topic, kind, name in [(segment_topic(CAMERAS[0]), CameraSegment, "segments"),
                               ("estimator/belief", Belief, "beliefs"),
                               ("estimator/particles", ParticleSet, "particles"),
                               ("estimator/particle_poses", PoseArray, "poses"),
                               ("estimator/best_pose", PoseWithCovarianceStamped, "best"),
-                              ("world/object_state", ObjectState, "truth")]:
+                              ("world/object_state", ObjectState, "truth"),
+                              ("world/markers", MarkerArray, "world_markers"),
+                              ("estimator/markers", MarkerArray, "estimator_markers")]:
         subscriptions[topic] = node.create_subscription(kind, topic, got[name].append, deep)
     ros_graph.start_executable("estimator", [
         "--ros-args", "-p", f"particle_count:={PARTICLES}", "-p", "random_seed:=2",
@@ -95,6 +99,10 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
     rows, weights = conversions.particle_rows(got["particles"][-1])
     assert rows.shape == (PARTICLES, 7) and math.isclose(weights.sum(), 1.0, rel_tol=1e-9)
     assert len(got["poses"][-1].poses) <= 50 + 1
+    # Viewers get the scene from both nodes, at most 10 Hz of sim time each.
+    assert 0.5 * 10 * SIM_SECONDS <= len(got["world_markers"]) <= 10 * SIM_SECONDS + 1
+    assert {m.ns for m in got["world_markers"][-1].markers} >= {"walls", "bat", "goal", "truth"}
+    assert len(got["estimator_markers"]) == len(got["poses"])
     # The filter converges in flight: the set's spread shrinks from the first frames.
     entropy = np.array([b.entropy for b in got["beliefs"]])
     assert entropy[-25:].mean() < entropy[:5].mean()
