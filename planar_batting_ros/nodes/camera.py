@@ -49,10 +49,6 @@ class Camera(Node):
         path = declare(self, "world_config", default_config_path("world.yaml"),
                        "path of the world YAML (its cameras and the shapes)", read_only=True)
         world = load_world_config(path)
-        # Compiled (or loaded) once the parameters and the world file are good (a bad one
-        # fails at once) and before any subscription, not at the first frame or contact: a
-        # node matched but busy in its constructor overflows its inputs' history.
-        compile_kernels()
         name = declare(self, "camera_name", world.cameras[0].name,
                        f"which camera of the world file: one of "
                        f"{', '.join(c.name for c in world.cameras)}", read_only=True)
@@ -70,6 +66,10 @@ class Camera(Node):
         # Each camera its own stream: two cameras started with one seed draw different noise.
         index = [c.name for c in world.cameras].index(name)
         self.rng = np.random.default_rng(seeded_sequence(seed).spawn(index + 1)[index])
+        # Compiled (or loaded) once the parameters and the world file are good (a bad one
+        # fails at once) and before any subscription, not at the first frame or contact: a
+        # node matched but busy in its constructor overflows its inputs' history.
+        compile_kernels()
         self.next_frame = 0
         self.publisher = self.create_publisher(CameraSegment, segment_topic(name), SENSOR_QOS)
         self.create_subscription(ObjectState, "world/object_state", self._on_state, SENSOR_QOS)

@@ -32,9 +32,11 @@ CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 PACKAGE = "planar_batting_ros"
-# How a parameter's type reads in an error; ROS does not convert 2 to 2.0 for a double.
-KINDS = {float: "a number with a decimal point", int: "an integer", bool: "true or false",
-         str: "a string", list: "a list"}
+# How a parameter's type reads in an error. A double may be given as an integer (`rate:=50`,
+# as users type it): ROS would refuse that, so doubles are declared with dynamic typing and an
+# integer is converted here.
+KINDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string",
+         list: "a list"}
 
 
 def default_config_path(name: str) -> str:
@@ -56,7 +58,8 @@ def declare(node, name: str, default, description: str, *, low=None, high=None,
     A value outside the range, or of the wrong type, raises :class:`ConfigError` naming the
     parameter and what is allowed.
     """
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                     dynamic_typing=isinstance(default, float))
     if low is not None and isinstance(default, float):
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
                                                               to_value=float(high), step=0.0)]
@@ -73,6 +76,8 @@ def declare(node, name: str, default, description: str, *, low=None, high=None,
         got = f", got {given.value!r}" if given is not None else ""
         raise ConfigError(f"parameter {name!r} must be {allowed}{got} ({description})"
                           ) from error
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
     if type(value) is not type(default):
         raise ConfigError(f"parameter {name!r} must be {allowed}, got {value!r}")
     if low is not None and not low <= value <= high:

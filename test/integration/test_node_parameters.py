@@ -7,14 +7,16 @@ import pytest
 from planar_batting_ros import launching
 
 CASES = [
-    ("world_sim", "physics_rate:=10.0", "'physics_rate' must be a number with a decimal point "
-                                        "in [50.0, 2000.0], got 10.0"),
+    ("world_sim", "physics_rate:=10.0", "'physics_rate' must be a number in [50.0, 2000.0], "
+                                        "got 10.0"),
+    ("world_sim", "physics_rate:=10", "'physics_rate' must be a number in [50.0, 2000.0], got 10"),
     ("world_sim", "real_time_factor:=abc", "'real_time_factor' must be a number"),
     ("world_sim", "use_sim_time:=true", "'use_sim_time' must be false"),
     ("world_sim", "world_config:=/nonexistent/world.yaml", "cannot read world config"),
     ("world_sim", "wait_for_subscribers:=[camera/segment=0]",
      "'wait_for_subscribers' entries must be 'topic' or 'topic=count' with count >= 1"),
-    ("camera", "rate:=0.0", "'rate' must be a number with a decimal point in [1.0, 1000.0]"),
+    ("camera", "rate:=0.0", "'rate' must be a number in [1.0, 1000.0]"),
+    ("camera", "rate:=fast", "'rate' must be a number in [1.0, 1000.0]"),
     ("camera", "noise_stddev:=-0.1", "'noise_stddev' must be"),
     ("estimator", "particle_count:=3", "'particle_count' must be an integer in [7, 1000000]"),
     ("camera", "camera_name:=front", "no camera named 'front' in the world; its cameras: side"),
@@ -35,3 +37,10 @@ def test_bad_parameter_is_one_line_and_exit_2(ros_env, executable, assignment, m
     assert "Traceback" not in result.stderr + result.stdout
     assert len(errors) == 1 and errors[0].startswith(f"{executable}: error: "), result.stderr
     assert message in errors[0]
+
+
+def test_a_double_given_as_an_integer_is_accepted(ros_graph):
+    """``rate:=50``, as users type it: the camera starts and joins the graph."""
+    ros_graph.start_executable("camera", ["--ros-args", "-p", "rate:=50"])
+    ros_graph.wait_for_nodes(["camera"], timeout=60)
+    assert ros_graph.stop() == {"camera": 0}, ros_graph.report()
