@@ -9,6 +9,7 @@ matches them all). Replay publishes with the QoS that was recorded.
 from __future__ import annotations
 
 import importlib
+import struct
 
 from rclpy.duration import Duration
 from rclpy.qos import (
@@ -81,6 +82,13 @@ def message_class(type_name: str):
         return getattr(importlib.import_module(f"{package}.msg"), name)
     except (ImportError, AttributeError, ValueError) as error:
         raise BagError(f"message type {type_name!r} is not installed here") from error
+
+
+def clock_message_nanoseconds(data: bytes) -> int:
+    """The time in a serialized rosgraph_msgs/Clock (CDR: 4-byte header, int32 s, uint32 ns)."""
+    byte_order = "<" if data[1] & 1 else ">"  # encapsulation CDR_LE is 0x0001, CDR_BE 0x0000
+    seconds, nanoseconds = struct.unpack_from(f"{byte_order}iI", data, 4)
+    return seconds * 10**9 + nanoseconds
 
 
 def clock_nanoseconds(clock) -> int:

@@ -34,11 +34,14 @@ from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes.bag_conversions import (
     QUEUE_DEPTH,
     bag_profile,
+    clock_message_nanoseconds,
     clock_nanoseconds,
     message_class,
     recording_qos,
 )
 from planar_batting_ros.nodes.common import declare, run
+
+CLOCK_TOPIC = "/clock"
 
 
 class Recorder(Node):
@@ -85,6 +88,8 @@ class Recorder(Node):
             raise ConfigError(f"parameter 'output': {error}") from error
         self._recording: dict[str, object] = {}
         self._skipped: set[str] = set()
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._clock_ns: int | None = None  # sim time of the last /clock recorded
         self._discover()
         # A wall-clock timer: on sim time a ROS timer would not fire before the first /clock.
         self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -126,7 +131,11 @@ class Recorder(Node):
         self.get_logger().info(f"recording {topic} [{types[0]}]")
 
     def _record(self, topic: str, data: bytes) -> None:
-        self.bag.write(topic, data, clock_nanoseconds(self.get_clock()))
+        if topic == CLOCK_TOPIC and self.sim_time:
+            self._clock_ns = clock_message_nanoseconds(data)
+        now = self._clock_ns if self._clock_ns is not None else clock_nanoseconds(
+            self.get_clock())
+        self.bag.write(topic, data, now)
 
     def message_counts(self) -> dict[str, int]:
         """Messages recorded so far per topic."""
