@@ -146,15 +146,17 @@ class Replay(Node):
               flush=True)
 
     def _play_once(self) -> None:
-        start_ns = None
-        wall_start = time.monotonic()
-        last_clock = None
+        start_ns = wall_start = last_clock = None
         for message in self.reader.messages():
             if start_ns is None:
                 start_ns = message.log_time_ns + int(round(self.start_offset * 1e9))
             publisher = self.topic_publishers.get(message.topic)
             if publisher is None or message.log_time_ns < start_ns:
                 continue
+            if wall_start is None:
+                # Paced from the first message out, not from the start of the pass: reading
+                # the file up to it takes time, and message 1 would then go out early.
+                wall_start = time.monotonic() - (message.log_time_ns - start_ns) / 1e9 / self.rate
             due = wall_start + (message.log_time_ns - start_ns) / 1e9 / self.rate
             if not self._sleep_until(due):
                 return
