@@ -16,6 +16,22 @@ from planar_batting_ros import launching
 NODES = launching.node_executables()
 
 
+def required_arguments(name, tmp_path):
+    """What a node cannot start without: the recorder a bag directory of its own (not one in
+    the working directory), replay a bag (looped, so that it runs until stopped)."""
+    if name == 'recorder':
+        return ['--ros-args', '-p', f'output:={tmp_path / "recorded"}']
+    if name == 'replay':
+        from planar_batting_ros.bag import BagWriter
+
+        with BagWriter(tmp_path / 'bag') as bag:
+            bag.add_topic('/replayed', 'std_msgs/msg/String')
+            for k in range(2):  # 'k' as CDR: header, length 2, 'k', NUL
+                bag.write('/replayed', b'\x00\x01\x00\x00\x02\x00\x00\x00k\x00', k * 10**9)
+        return ['--ros-args', '-p', f'bag:={tmp_path / "bag"}', '-p', 'loop:=true']
+    return []
+
+
 def test_the_design_nodes_are_declared():
     assert {'world_sim', 'camera', 'estimator'} <= set(NODES)
     for name, target in NODES.items():
@@ -30,10 +46,10 @@ def test_executable_is_installed_for_ros2_run(name):
 
 
 @pytest.mark.parametrize('name', sorted(NODES))
-def test_node_joins_graph_and_exits_cleanly_on_sigint(name, ros_graph):
+def test_node_joins_graph_and_exits_cleanly_on_sigint(name, ros_graph, tmp_path):
     if not launching.entry_module_exists(NODES[name]):
         pytest.skip(f'module of {NODES[name]} is not written yet')
-    ros_graph.start_executable(name)
+    ros_graph.start_executable(name, required_arguments(name, tmp_path))
     ros_graph.wait_for_nodes([name], timeout=30)
     codes = ros_graph.stop(sigint_timeout=15)
     assert codes == {name: 0}, ros_graph.report()

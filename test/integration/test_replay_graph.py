@@ -159,3 +159,16 @@ def test_bad_logs_are_one_line_and_a_non_zero_exit(ros_graph, tmp_path):
             lines = process.output().strip().splitlines()
             assert process.returncode == 2, process.output()
             assert len(lines) == 1 and lines[0].startswith(prefix), lines
+
+
+def test_replay_refuses_bad_parameters(ros_graph, tmp_path):
+    bag = write_bag(tmp_path / "run")
+    cases = {"rate:=0.0": "rate", "topics:=[/nope]": "not in the bag",
+             "wait_for_subscribers:=[/chatter=0]": "wait_for_subscribers"}
+    for k, (parameter, words) in enumerate(cases.items()):
+        process = ros_graph.start_executable(
+            "replay", ["--ros-args", "-p", f"bag:={bag}", "-p", parameter], name=f"replay {k}")
+        process.popen.wait(timeout=60)
+        lines = process.output().strip().splitlines()
+        assert process.returncode == 2, process.output()
+        assert len(lines) == 1 and lines[0].startswith("replay: error:") and words in lines[0]
