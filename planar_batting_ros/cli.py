@@ -21,6 +21,7 @@ from planar_batting_ros.errors import PlanarBattingError
 # name: (module with main(argv) -> int, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("planar_batting_ros.replay_command", "republish a recorded bag into the graph"),
+    "report": ("planar_batting_ros.report_command", "plots and a summary of a recorded run"),
 }
 
 
