@@ -58,6 +58,7 @@ def summary_lines(log, plots: list[Path]) -> list[str]:
         kinds = log.events["kind"].astype(int)
         lines.append("events: " + ", ".join(f"{name} {int((kinds == kind).sum())}"
                                             for kind, name in EVENT_NAMES.items()))
+        lines.append(goal_passes_per_delta(log.events))
     if log.belief is not None:
         belief = log.belief
         lines.append(f"beliefs: {len(belief['t'])} from {belief['t'][0]:.2f} s to "
@@ -74,6 +75,18 @@ def summary_lines(log, plots: list[Path]) -> list[str]:
                      f"max {error[1].max():.3f}")
     lines += [f"figure: {path}" for path in plots]
     return lines
+
+
+def goal_passes_per_delta(events) -> str:
+    """'goal passes per delta: 0.07: 1, ...' from the events' ``delta=...`` details."""
+    counts: dict[str, int] = {}
+    for kind, detail in zip(events["kind"].astype(int), events["detail"]):
+        if kind == WorldEvent.KIND_GOAL_PASS:
+            delta = next((word.partition("=")[2] for word in detail.split()
+                          if word.startswith("delta=")), "?")
+            counts[delta] = counts.get(delta, 0) + 1
+    listed = ", ".join(f"{delta}: {count}" for delta, count in sorted(counts.items()))
+    return f"goal passes per delta: {listed or 'none'}"
 
 
 def default_times(log) -> list[float]:

@@ -58,7 +58,7 @@ def trajectory_figure(log, world: WorldConfig, path: Path) -> Path:
     if log.events is not None:
         passes = log.events["kind"] == WorldEvent.KIND_GOAL_PASS
         ax.plot(log.events["x"][passes], log.events["y"][passes], "*", ms=12, color="gold",
-                mec="black", label=f"goal pass ({int(passes.sum())})")
+                mec="black", label="goal pass (one per delta)")
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Trajectory: truth and estimate" if log.truth is not None
                  else "Trajectory of the estimate (no world topics in this log)")

@@ -43,7 +43,8 @@ class RunLog:
     """Arrays of a recorded run; a field is None when the log has no such topic.
 
     ``truth``: t, x, y, phi, shape, in_play; ``belief``: t, best (T, 3: x, y, phi), mean
-    (T, 2), entropy, shape_probability (T, S), ess; ``events``: t, kind, x, y;
+    (T, 2), entropy, shape_probability (T, S), ess; ``events``: t, kind, x, y, detail (a list
+    of str: ``delta=0.07`` for a goal pass, which world_sim reports once per delta);
     ``bat``: t, theta.
     """
 
@@ -127,7 +128,8 @@ def _belief_row(msg) -> dict:
 
 
 def _event_row(msg) -> dict:
-    return {"t": stamp_seconds(msg.header), "kind": msg.kind, "x": msg.x, "y": msg.y}
+    return {"t": stamp_seconds(msg.header), "kind": msg.kind, "x": msg.x, "y": msg.y,
+            "detail": msg.detail}
 
 
 def _bat_row(msg) -> dict:

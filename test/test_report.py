@@ -67,7 +67,9 @@ def write_run(path, world=True):
         if world:
             for t, kind in ((0.0, WorldEvent.KIND_SERVE), (1.0, WorldEvent.KIND_IMPACT_BAT),
                             (2.0, WorldEvent.KIND_IMPACT_WALL), (2.5, WorldEvent.KIND_GOAL_PASS)):
-                event = WorldEvent(kind=kind, x=7.0, y=3.0)
+                event = WorldEvent(kind=kind, x=7.0, y=3.0,
+                                   detail="delta=0.15" if kind == WorldEvent.KIND_GOAL_PASS
+                                   else "")
                 event.header.stamp = stamp(t)
                 write("/world/events", event, t)
     return path
@@ -82,6 +84,7 @@ def test_report_of_a_simulated_run(tmp_path, capsys):
     summary = (out / "summary.txt").read_text()
     assert summary in capsys.readouterr().out.replace(f"summary: {out / 'summary.txt'}\n", "")
     assert "bat impacts 1, wall impacts 1, goal passes 1, drains 0, serves 1" in summary
+    assert "goal passes per delta: 0.15: 1" in summary
     assert f"median {OFFSET:.3f}, p90 {OFFSET:.3f}" in summary
     assert "beliefs: 151 from 0.00 s to 3.00 s; entropy 2.00 -> 1.00 nat" in summary
     assert "most likely shape 6 (p = 0.40)" in summary
