@@ -131,12 +131,13 @@ class Replay(Node):
     def _play_passes(self) -> None:
         first_pass = True
         while not self._stop.is_set():
+            before = self.replayed
             self._play_once()
             if first_pass and self.reader.damage:
                 self.get_logger().warning(f"damaged bag: {self.reader.damage}")
                 print(f"replay: damaged bag: {self.reader.damage}", flush=True)
             first_pass = False
-            if not self.loop:
+            if not self.loop or self.replayed == before:  # an empty pass would loop hot
                 break
         if self._stop.is_set():
             return
