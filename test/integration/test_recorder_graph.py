@@ -111,7 +111,7 @@ def test_recorder_records_the_simulated_graph(ros_graph, rclpy_node, tmp_path):
     got, reader = recorded(tmp_path / "run", topics)
     assert reader.damage is None
     assert len(seen["/joint_states"]) == expected_joint_states
-    assert len(seen[camera_topic]) >= SIM_SECONDS * 50
+    assert seen[camera_topic]  # how many is the camera's business: it skips frames when late
     for topic in topics:
         assert got[topic] == seen[topic], (topic, len(got[topic]), len(seen[topic]))
     # the recorder's own counters say the same
