@@ -1,0 +1,160 @@
+"""The planner: Table I's strategies as one object the node and the headless runner both call.
+
+Interface (agreed with the ``planner`` node and the bat controller)::
+
+    planner = Planner(strategy, world, estimator_config, settings=PlannerConfig(), rng=rng,
+                      simulator=None)
+    plan = planner.decide(belief, particles, weights, joint_state, now)
+
+- ``strategy``: a :class:`~planar_batting_ros.planning.strategies.Strategy` or its letter
+  ("A" .. "J").
+- ``world``: the :class:`WorldConfig`; ``estimator_config``: the filter's
+  :class:`EstimatorConfig` (the look-ahead of §V-A runs copies of that filter); ``simulator``: the
+  world's :class:`Simulator` to share (one is built from ``world`` when None); ``rng``: a seeded
+  ``numpy.random.Generator`` for every draw the planner makes.
+- ``decide(belief, particles, weights, joint_state, now) -> BatPlan``:
+  ``belief`` the filter's latest :class:`Belief` (None before the first one, and for open-loop
+  strategies, which need no filter); ``particles`` the filter's :class:`BodyState` (N bodies)
+  after that update, ``weights`` (N,) their normalised weights (None for open loop);
+  ``joint_state`` the measured ``(theta [rad], rate [rad/s])``; ``now`` the clock [s] (sim
+  time in simulation) at which the belief holds. Call it on every belief (50 Hz): it returns
+  the *same* plan object while the current plan stands, and a new one (new ``stamp``, its
+  ``planning_time`` the wall time of the decision [s]) when it re-plans; publish only new ones.
+  Decisions never take the particles' arrays by reference beyond the call.
+- ``planner.needs_filter``: False for the open-loop strategies E-J.
+
+The cycle of §VI-D for closed-loop strategies (A-D):
+
+1. *Information gain* (§V-A, :mod:`planar_batting_ros.planning.information`): a SINUSOID plan,
+   ``theta = A sin(omega (t - start_time))`` with the omega whose look-ahead reaches the lowest
+   entropy, until ``end_time`` (the time of that lowest entropy).
+2. *Bat to the goal* (§V-B, :mod:`planar_batting_ros.planning.batting`): at ``end_time`` a STRIKE
+   plan for the next bat contact of the best particle (A-C) or of the set (D): reach
+   ``(strike_angle, strike_rate)`` at ``strike_time``. It is planned again once, with the fresher
+   belief, ``replan_lead`` seconds before the contact. When no particle is predicted to meet the
+   bat within the horizon, the planner holds and tries again ``retry_after`` seconds later.
+3. ``settle`` seconds after ``strike_time`` the cycle starts again at 1.
+
+Open-loop strategies (E-J) return one SINUSOID plan without end, started at t = 0 (J: omega = 0,
+so theta = 0 throughout).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from planar_batting_ros.core.config import WorldConfig, require
+from planar_batting_ros.core.estimator import Belief, EstimatorConfig
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.planning.plan import HOLD, SINUSOID, STRIKE, BatPlan
+from planar_batting_ros.planning.strategies import PAPER_AMPLITUDE, Strategy, strategy
+
+INFORMATION, STRIKING = "information", "striking"
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The planner's settings (defaults once, here)."""
+
+    amplitude: float = PAPER_AMPLITUDE  # A of Eqs. (10), (13) [rad]
+    information_omegas: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)  # §V-A candidates [rad/s]
+    lookahead: float = 3.0  # n-step look-ahead of §V-A [s]
+    lookahead_frame_period: float = 0.1  # simulated readings every ... in the look-ahead [s]
+    min_information_time: float = 0.2  # shortest information phase [s]
+    angle_grid: int = 9  # bat angles at contact, over the joint's range
+    rate_grid: int = 5  # bat rates at contact, over [-velocity_limit, velocity_limit]
+    noise_samples: int = 5  # n fixed noise samples of Eq. (12) (strategy B)
+    set_samples: int = 32  # particles drawn by weight for the whole-set objective (D)
+    rollout_step: float = 0.05  # physics step of the rollouts [s]
+    horizon: float = 12.0  # longest rollout, to the contact and beyond it [s]
+    polish_evaluations: int = 24  # Nelder-Mead function evaluations of the polish
+    replan_lead: float = 0.6  # re-plan a strike once this long before its contact [s]
+    settle: float = 0.3  # after the strike's time, until the next information phase [s]
+    retry_after: float = 0.5  # no contact predicted: hold, and plan again after [s]
+
+    def validate(self) -> PlannerConfig:
+        require(0 <= self.amplitude <= math.pi / 2, "planner.amplitude", "in [0, pi/2] [rad]",
+                self.amplitude)
+        require(len(self.information_omegas) > 0 and all(w >= 0 for w in
+                                                           self.information_omegas),
+                "planner.information_omegas", "a non-empty list of rates >= 0 [rad/s]",
+                self.information_omegas)
+        for key in ("lookahead", "lookahead_frame_period", "rollout_step", "horizon"):
+            require(getattr(self, key) > 0, f"planner.{key}", "> 0 [s]", getattr(self, key))
+        for key in ("angle_grid", "rate_grid", "noise_samples", "set_samples",
+                    "polish_evaluations"):
+            value = getattr(self, key)
+            require(isinstance(value, int) and value >= 1, f"planner.{key}", "an integer >= 1",
+                    value)
+        for key in ("min_information_time", "replan_lead", "settle", "retry_after"):
+            require(getattr(self, key) >= 0, f"planner.{key}", ">= 0 [s]", getattr(self, key))
+        return self
+
+
+class Planner:
+    """One strategy of Table I, deciding plans from beliefs (see the module docstring)."""
+
+    def __init__(self, strategy_or_name: Strategy | str, world: WorldConfig,
+                 estimator_config: EstimatorConfig | None = None,
+                 settings: PlannerConfig | None = None, rng: np.random.Generator | None = None,
+                 simulator: Simulator | None = None):
+        self.strategy = (strategy_or_name if isinstance(strategy_or_name, Strategy)
+                         else strategy(strategy_or_name))
+        self.world = world
+        self.settings = (settings or PlannerConfig()).validate()
+        self.estimator_config = estimator_config or EstimatorConfig()
+        if rng is None:
+            raise ValueError("the planner needs a seeded numpy.random.Generator")
+        self.rng = rng
+        self.simulator = simulator or Simulator(world, ShapeCatalog(density=world.density))
+        self.plan: BatPlan | None = None
+        self.phase = INFORMATION
+        self.decision_times: list[float] = []  # wall time of every decision that re-planned [s]
+
+    @property
+    def needs_filter(self) -> bool:
+        return self.strategy.closed_loop
+
+    @property
+    def planning_noise_stddev(self) -> float:
+        """Eq. (6) sigma the planner simulates with [N s] (0: none)."""
+        s = self.strategy
+        return self.world.impulse_noise_stddev if s.planning_noise and s.world_noise else 0.0
+
+    def decide(self, belief: Belief | None, particles: BodyState | None,
+               weights: np.ndarray | None, joint_state: tuple[float, float],
+               now: float) -> BatPlan:
+        """The plan to follow from ``now`` on (see the module docstring)."""
+        if not self.strategy.closed_loop:
+            if self.plan is None:
+                self.plan = self._open_loop(now)
+            return self.plan
+        started = time.perf_counter()
+        plan = self._closed_loop(belief, particles, weights, joint_state, now)
+        if plan is not self.plan:
+            elapsed = time.perf_counter() - started
+            plan = replace(plan, planning_time=elapsed, stamp=now)
+            self.decision_times.append(elapsed)
+            self.plan = plan
+        return self.plan
+
+    # -- open loop (E-J) --------------------------------------------------------------------
+
+    def _open_loop(self, now: float) -> BatPlan:
+        s = self.strategy  # J (omega = 0) is theta = A sin(0) = 0: the bat held at 0
+        return BatPlan(mode=SINUSOID, strategy=s.name, amplitude=self.settings.amplitude,
+                       frequency=s.omega, start_time=0.0, end_time=math.inf, stamp=now)
+
+    # -- closed loop (A-D) ------------------------------------------------------------------
+
+    def _closed_loop(self, belief, particles, weights, joint_state, now) -> BatPlan:
+        raise NotImplementedError("closed-loop strategies: in progress")
+
+
+__all__ = ["Planner", "PlannerConfig", "INFORMATION", "STRIKING", "SINUSOID", "STRIKE", "HOLD"]
