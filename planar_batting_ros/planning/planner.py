@@ -50,12 +50,26 @@ import numpy as np
 from planar_batting_ros.core.config import WorldConfig, require
 from planar_batting_ros.core.estimator import Belief, EstimatorConfig
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resampling import systematic_resample
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.planning.batting import (
+    MISS_COST,
+    StrikeProblem,
+    plan_strike,
+    simulator_without_bat,
+)
+from planar_batting_ros.planning.information import InformationLookahead
 from planar_batting_ros.planning.plan import HOLD, SINUSOID, STRIKE, BatPlan
-from planar_batting_ros.planning.strategies import PAPER_AMPLITUDE, Strategy, strategy
+from planar_batting_ros.planning.strategies import (
+    PAPER_AMPLITUDE,
+    WHOLE_SET,
+    Strategy,
+    strategy,
+)
 
 INFORMATION, STRIKING = "information", "striking"
+MIN_REPLAN_LEAD = 0.15  # [s] closer to the contact than this, a strike is not planned again
 
 
 @dataclass(frozen=True)
@@ -64,16 +78,18 @@ class PlannerConfig:
 
     amplitude: float = PAPER_AMPLITUDE  # A of Eqs. (10), (13) [rad]
     information_omegas: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)  # §V-A candidates [rad/s]
-    lookahead: float = 3.0  # n-step look-ahead of §V-A [s]
-    lookahead_frame_period: float = 0.1  # simulated readings every ... in the look-ahead [s]
+    lookahead: float = 2.5  # n-step look-ahead of §V-A [s]
+    lookahead_frame_period: float = 0.25  # simulated readings every ... in the look-ahead [s]
+    lookahead_step: float = 0.05  # longest physics step of the look-ahead's filter [s]
     min_information_time: float = 0.2  # shortest information phase [s]
-    angle_grid: int = 9  # bat angles at contact, over the joint's range
+    angle_grid: int = 7  # bat angles at contact, over the joint's range
     rate_grid: int = 5  # bat rates at contact, over [-velocity_limit, velocity_limit]
     noise_samples: int = 5  # n fixed noise samples of Eq. (12) (strategy B)
     set_samples: int = 32  # particles drawn by weight for the whole-set objective (D)
-    rollout_step: float = 0.05  # physics step of the rollouts [s]
-    horizon: float = 12.0  # longest rollout, to the contact and beyond it [s]
-    polish_evaluations: int = 24  # Nelder-Mead function evaluations of the polish
+    rollout_step: float = 0.2  # physics step of the rollouts (event-accurate) [s]
+    strike_step: float = 0.04  # the two rollout steps about a contact [s]
+    horizon: float = 10.0  # longest flight to the contact, and after it [s]
+    polish_evaluations: int = 6  # Nelder-Mead function evaluations of the polish
     replan_lead: float = 0.6  # re-plan a strike once this long before its contact [s]
     settle: float = 0.3  # after the strike's time, until the next information phase [s]
     retry_after: float = 0.5  # no contact predicted: hold, and plan again after [s]
@@ -85,8 +101,11 @@ class PlannerConfig:
                                                            self.information_omegas),
                 "planner.information_omegas", "a non-empty list of rates >= 0 [rad/s]",
                 self.information_omegas)
-        for key in ("lookahead", "lookahead_frame_period", "rollout_step", "horizon"):
+        for key in ("lookahead", "lookahead_frame_period", "rollout_step", "strike_step",
+                    "horizon"):
             require(getattr(self, key) > 0, f"planner.{key}", "> 0 [s]", getattr(self, key))
+        require(1e-3 <= self.lookahead_step <= 0.1, "planner.lookahead_step", "in [0.001, 0.1] [s]",
+                self.lookahead_step)
         for key in ("angle_grid", "rate_grid", "noise_samples", "set_samples",
                     "polish_evaluations"):
             value = getattr(self, key)
@@ -116,6 +135,14 @@ class Planner:
         self.plan: BatPlan | None = None
         self.phase = INFORMATION
         self.decision_times: list[float] = []  # wall time of every decision that re-planned [s]
+        self.free_simulator = simulator_without_bat(self.simulator)
+        self.lookahead = InformationLookahead(
+            world, replace(self.estimator_config,
+                           max_prediction_step=self.settings.lookahead_step),
+            self.simulator, rng)
+        self.last_information = None  # the last InformationDecision, for figures
+        self.last_strike = None  # the last StrikeDecision
+        self._replanned = False
 
     @property
     def needs_filter(self) -> bool:
@@ -154,7 +181,74 @@ class Planner:
     # -- closed loop (A-D) ------------------------------------------------------------------
 
     def _closed_loop(self, belief, particles, weights, joint_state, now) -> BatPlan:
-        raise NotImplementedError("closed-loop strategies: in progress")
+        plan = self.plan
+        if belief is None or particles is None or weights is None:
+            return plan if plan is not None else BatPlan(mode=HOLD, strategy=self.strategy.name)
+        if plan is None or plan.mode == HOLD:
+            return self._inform(belief, particles, weights, joint_state, now)
+        if self.phase == INFORMATION:
+            if now < plan.end_time - 1e-9:
+                return plan
+            return self._strike(belief, particles, weights, joint_state, now)
+        # STRIKING
+        if now >= plan.strike_time + self.settings.settle:
+            return self._inform(belief, particles, weights, joint_state, now)
+        lead = plan.strike_time - now
+        if not self._replanned and self.settings.replan_lead > 0 and (
+                MIN_REPLAN_LEAD < lead <= self.settings.replan_lead):
+            self._replanned = True
+            replanned = self._strike(belief, particles, weights, joint_state, now,
+                                     fall_back=False)
+            return replanned if replanned is not None else plan
+        return plan
+
+    def _inform(self, belief, particles, weights, joint_state, now) -> BatPlan:
+        cfg = self.settings
+        decision = self.lookahead.decide(
+            particles, weights, belief.best, joint_state, now, cfg.information_omegas,
+            cfg.amplitude, cfg.lookahead, cfg.lookahead_frame_period,
+            self.planning_noise_stddev, cfg.min_information_time)
+        self.last_information = decision
+        self.phase = INFORMATION
+        return BatPlan(mode=SINUSOID, strategy=self.strategy.name, amplitude=cfg.amplitude,
+                       frequency=decision.omega, start_time=now, end_time=decision.end_time,
+                       expected_cost=math.nan)
+
+    def strike_problem(self, belief, particles, weights, joint_state) -> StrikeProblem:
+        """The rollouts' bodies and noise samples for this strategy (module docstring)."""
+        cfg, s = self.settings, self.strategy
+        if s.objective == WHOLE_SET:
+            w = np.asarray(weights, dtype=float)
+            draws = systematic_resample(w / w.sum(), cfg.set_samples, self.rng)
+            draws = draws[np.argsort(-w[draws], kind="stable")]  # the heaviest first
+            bodies = particles.take(draws)
+        else:
+            bodies = belief.best.copy()
+        sigma = self.planning_noise_stddev
+        if sigma > 0:
+            epsilon = sigma * self.rng.standard_normal((cfg.noise_samples, 2))
+        else:
+            epsilon = np.zeros((1, 2))
+        return StrikeProblem(self.simulator, self.free_simulator, bodies, epsilon,
+                             np.asarray(self.world.goal.center, dtype=float),
+                             tuple(map(float, joint_state)), cfg.rollout_step,
+                             cfg.strike_step, cfg.horizon)
+
+    def _strike(self, belief, particles, weights, joint_state, now, fall_back=True):
+        cfg = self.settings
+        problem = self.strike_problem(belief, particles, weights, joint_state)
+        decision = plan_strike(problem, cfg.angle_grid, cfg.rate_grid, cfg.polish_evaluations)
+        self.last_strike = decision
+        if not np.isfinite(decision.contact_time) or decision.expected_cost >= MISS_COST:
+            # No contact the joint can make: gain information again (it moves the bat).
+            if not fall_back:
+                return None
+            return self._inform(belief, particles, weights, joint_state, now)
+        self.phase = STRIKING
+        self._replanned = fall_back is False
+        return BatPlan(mode=STRIKE, strategy=self.strategy.name,
+                       strike_time=now + decision.contact_time, strike_angle=decision.angle,
+                       strike_rate=decision.rate, expected_cost=decision.expected_cost)
 
 
 __all__ = ["Planner", "PlannerConfig", "INFORMATION", "STRIKING", "SINUSOID", "STRIKE", "HOLD"]
