@@ -131,7 +131,7 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
     track = JointTrack()
     per_frame = max(1, round(1.0 / (world.camera.rate * PHYSICS_PERIOD)))
     plan = planner.decide(None, None, None, (rig.joint.theta, rig.joint.rate), rig.time)
-    controller.set_plan(plan)
+    controller.set_plan(plan, rig.time, rig.joint.theta, rig.joint.rate)
     goal_events = 0
     for k in range(round(spec.duration / PHYSICS_PERIOD)):
         setpoint = controller.command(rig.time, rig.joint.theta, rig.joint.rate)
@@ -148,7 +148,7 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
                              rig.time)
         if new is not plan:
             plan = new
-            controller.set_plan(plan)
+            controller.set_plan(plan, rig.time, rig.joint.theta, rig.joint.rate)
     passes = tuple(int(p) for p in rig.referee.passes)
     return TrialResult(spec.strategy, spec.trial, spec.seed, passes, rig.serve_count,
                        goal_events, time.perf_counter() - started, list(planner.decision_times))

@@ -55,6 +55,7 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import BatConfig
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.planning.strike import planning_limits
 
 MISS_COST = 100.0  # [m^2] cost of an action whose object never meets the bat (10 m from goal)
 REACH_MARGIN = 0.02  # [s] the strike must be reachable this much before the contact
@@ -165,16 +166,23 @@ def hit_times(simulator: Simulator, flight: FreeFlight, angles: np.ndarray) -> n
     return out
 
 
-def _strike_motion(m, angle, rate, short):
-    """The bats of strike step m (module docstring, item 2), (M,) arrays."""
+def _strike_motion(m, angle, rate, short, ramp, step, acceleration):
+    """The bats of strike step m (module docstring, item 2), (M,) arrays; None: held at rest
+    (at :func:`_rest_angle`)."""
     contact_start = angle - 0.5 * rate * short
     after = angle + 0.5 * rate * short
     zero = np.zeros_like(angle)
-    if m == 0:
-        return BatMotion(angle - rate * short, zero, contact_start, rate, short)
+    if m == 0:  # from rest, uniformly accelerated to the strike's rate
+        return BatMotion(contact_start - 0.5 * rate * ramp, zero, contact_start, rate, ramp)
     if m == 1:
         return BatMotion(contact_start, rate, after, rate, short)
-    return None  # held at ``after``
+    if m == 2:  # braking to rest, as the controller does after a strike
+        return BatMotion(after, rate, _rest_angle(angle, rate, short, acceleration), zero, step)
+    return None
+
+
+def _rest_angle(angle, rate, short, acceleration):
+    return angle + 0.5 * rate * short + rate * np.abs(rate) / (2 * acceleration)
 
 
 def _add_noise(simulator, state, rows, s, point, epsilon, step):
@@ -197,33 +205,36 @@ def _add_noise(simulator, state, rows, s, point, epsilon, step):
 
 def strike_rollouts(simulator: Simulator, start: BodyState, start_time: np.ndarray,
                     angle: np.ndarray, rate: np.ndarray, epsilon: np.ndarray, goal,
-                    short: float, step: float, horizon: float) -> Rollouts:
+                    short: float, ramp: float, step: float, horizon: float,
+                    acceleration: float) -> Rollouts:
     """Roll M strikes out (module docstring): one body each, all in one simulator call a step.
 
     Parameters
     ----------
-    start : BodyState of M bodies at ``start_time`` (M,) from now [s], ``1.5 short`` before
-        their planned contact (not changed)
+    start : BodyState of M bodies at ``start_time`` (M,) from now [s], ``ramp + short / 2``
+        before their planned contact (not changed)
     angle, rate : (M,) the action (theta*, rate*) [rad, rad/s]
     epsilon : (M, 2) fixed noise on the bat impact's impulse [N s] (zeros: none)
     goal : (2,) the goal's centre [m]
-    short : the strike's two steps [s]; step : the rollout step after them [s]
+    short : the contact's step [s]; ramp : the run-up before it [s]
+    step : the rollout step after them [s]
     horizon : longest rollout after the contact [s]
+    acceleration : the bat's braking after the contact [rad/s^2]
     """
     m_count = len(start)
     goal = np.asarray(goal, dtype=float)
     out = Rollouts(np.full(m_count, MISS_COST), np.full(m_count, np.inf),
                    np.full(m_count, np.nan), np.full(m_count, np.nan), np.full(m_count, np.nan))
     angle, rate = np.asarray(angle, dtype=float), np.asarray(rate, dtype=float)
-    held = angle + 0.5 * rate * short
+    held = _rest_angle(angle, rate, short, acceleration)
     live = np.arange(m_count)
     state = start.copy()
     contacted = np.zeros(m_count, dtype=bool)
     elapsed, m = 0.0, 0
     while len(live) and elapsed < horizon - 1e-9:
         sub = state.take(live)
-        motion = _strike_motion(m, angle[live], rate[live], short)
-        duration = short if motion is not None else step
+        motion = _strike_motion(m, angle[live], rate[live], short, ramp, step, acceleration)
+        duration = (ramp, short)[m] if m < 2 else step
         if motion is None:
             rest = np.zeros(len(live))
             motion = BatMotion(held[live], rest, held[live], rest, duration)
@@ -288,15 +299,19 @@ def minimum_time(theta0, rate0, theta1, rate1, acceleration: float) -> np.ndarra
 
 
 def reachable(theta0: float, rate0: float, angle, rate, duration, bat: BatConfig) -> np.ndarray:
-    """(M,) bool: the joint can be at (angle, rate) after ``duration`` [s] and still brake
-    before its angle limits (the invariant :class:`JointFollower` keeps)."""
+    """(M,) bool: the joint can be at (angle, rate) after ``duration`` [s], still brake before
+    its angle limits after it (the invariant :class:`JointFollower` keeps), and have come to
+    that rate from rest within them (conservative: a joint already moving that way needs no
+    such run-up; :func:`planar_batting_ros.planning.strike.is_feasible` is the exact test)."""
     angle, rate, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float)
                                                   for v in (angle, rate, duration)))
     a = bat.acceleration_limit
     braking = rate * np.abs(rate) / (2 * a)
     within = ((np.abs(rate) <= bat.velocity_limit + 1e-9)
               & (angle + braking <= bat.angle_max + 1e-9)
-              & (angle + braking >= bat.angle_min - 1e-9))
+              & (angle + braking >= bat.angle_min - 1e-9)
+              & (angle - braking <= bat.angle_max + 1e-9)
+              & (angle - braking >= bat.angle_min - 1e-9))
     with np.errstate(invalid="ignore"):
         in_time = minimum_time(theta0, rate0, angle, rate, a) <= duration - REACH_MARGIN
     return within & in_time & np.isfinite(duration)
@@ -315,12 +330,16 @@ class StrikeProblem:
     goal: np.ndarray  # (2,)
     joint: tuple[float, float]  # (theta, rate) now
     step: float  # rollout step [s]
-    short: float  # the strike's two steps [s]
+    short: float  # the contact's rollout step [s]
     horizon: float  # longest flight to the contact, and after it [s]
+    ramp: float = 0.3  # the bat's run-up from rest to the strike's rate [s]
+    limits: BatConfig | None = None  # the strike's planning limits (the world's bat by default)
     evaluations: int = 0
     flight: FreeFlight | None = None
 
     def __post_init__(self):
+        if self.limits is None:
+            self.limits = planning_limits(self.simulator.config.bat)
         self.flight = free_flight(self.free_simulator, self.bodies, self.step, self.horizon)
 
     def evaluate(self, actions: np.ndarray, sample: np.ndarray | None = None) -> Rollouts:
@@ -345,14 +364,15 @@ class StrikeProblem:
                        *(np.full(total, np.nan) for _ in range(3)))
         self.evaluations += total
         if len(rows):
-            start_time = np.maximum(hit[rows] - 1.5 * self.short, 0.0)
+            start_time = np.maximum(hit[rows] - self.ramp - 0.5 * self.short, 0.0)
             start = self.flight.state_at(start_time, body_of[rows], self.simulator)
             rolled = strike_rollouts(self.simulator, start, start_time,
                                      actions[action_of[rows], 0], actions[action_of[rows], 1],
                                      self.epsilon[noise_of[rows]], self.goal, self.short,
-                                     self.step, self.horizon)
+                                     self.ramp, self.step, self.horizon,
+                                     self.limits.acceleration_limit)
             feasible = reachable(*self.joint, rolled.contact_angle, rolled.contact_rate,
-                                 rolled.contact_time, self.simulator.config.bat)
+                                 rolled.contact_time, self.limits)
             rolled.cost = np.where(feasible, rolled.cost, MISS_COST)
             for name in ("cost", "closest", "contact_time", "contact_angle", "contact_rate"):
                 getattr(out, name)[rows] = getattr(rolled, name)
@@ -489,6 +509,8 @@ def plan_strike(problem: StrikeProblem, angles: int, rates: int, polish: int) ->
     if not len(met):
         return StrikeDecision(math.nan, math.nan, math.nan, MISS_COST, problem.evaluations)
     i = met[0]
-    return StrikeDecision(float(final.contact_angle[i]), float(final.contact_rate[i]),
+    angle = float(np.clip(final.contact_angle[i], bat.angle_min, bat.angle_max))
+    rate = float(np.clip(final.contact_rate[i], -bat.velocity_limit, bat.velocity_limit))
+    return StrikeDecision(angle, rate,
                           float(final.contact_time[i]), float(costs.mean()),
                           problem.evaluations)

@@ -214,41 +214,48 @@ class Planner:
                        frequency=decision.omega, start_time=now, end_time=decision.end_time,
                        expected_cost=math.nan)
 
-    def strike_problem(self, belief, particles, weights, joint_state) -> StrikeProblem:
-        """The rollouts' bodies and noise samples for this strategy (module docstring)."""
-        cfg, s = self.settings, self.strategy
-        if s.objective == WHOLE_SET:
+    def strike_bodies(self, belief, particles, weights) -> BodyState:
+        """The bodies the strike is planned for: the best particle (A-C), or ``set_samples``
+        systematic draws of the set by weight, the heaviest first (D)."""
+        if self.strategy.objective == WHOLE_SET:
             w = np.asarray(weights, dtype=float)
-            draws = systematic_resample(w / w.sum(), cfg.set_samples, self.rng)
-            draws = draws[np.argsort(-w[draws], kind="stable")]  # the heaviest first
-            bodies = particles.take(draws)
-        else:
-            bodies = belief.best.copy()
+            draws = systematic_resample(w / w.sum(), self.settings.set_samples, self.rng)
+            draws = draws[np.argsort(-w[draws], kind="stable")]
+            return particles.take(draws)
+        return belief.best.copy()
+
+    def plan_strike(self, bodies: BodyState, joint_state, now: float) -> BatPlan | None:
+        """The STRIKE plan for the next bat contact of ``bodies`` (now), or None when the joint
+        can make no contact within the horizon. Noise samples (B) are drawn here."""
+        cfg = self.settings
         sigma = self.planning_noise_stddev
         if sigma > 0:
             epsilon = sigma * self.rng.standard_normal((cfg.noise_samples, 2))
         else:
             epsilon = np.zeros((1, 2))
-        return StrikeProblem(self.simulator, self.free_simulator, bodies, epsilon,
-                             np.asarray(self.world.goal.center, dtype=float),
-                             tuple(map(float, joint_state)), cfg.rollout_step,
-                             cfg.strike_step, cfg.horizon)
-
-    def _strike(self, belief, particles, weights, joint_state, now, fall_back=True):
-        cfg = self.settings
-        problem = self.strike_problem(belief, particles, weights, joint_state)
+        problem = StrikeProblem(self.simulator, self.free_simulator, bodies, epsilon,
+                                np.asarray(self.world.goal.center, dtype=float),
+                                tuple(map(float, joint_state)), cfg.rollout_step,
+                                cfg.strike_step, cfg.horizon)
         decision = plan_strike(problem, cfg.angle_grid, cfg.rate_grid, cfg.polish_evaluations)
         self.last_strike = decision
         if not np.isfinite(decision.contact_time) or decision.expected_cost >= MISS_COST:
+            return None
+        return BatPlan(mode=STRIKE, strategy=self.strategy.name,
+                       strike_time=now + decision.contact_time, strike_angle=decision.angle,
+                       strike_rate=decision.rate, expected_cost=decision.expected_cost)
+
+    def _strike(self, belief, particles, weights, joint_state, now, fall_back=True):
+        plan = self.plan_strike(self.strike_bodies(belief, particles, weights), joint_state,
+                                now)
+        if plan is None:
             # No contact the joint can make: gain information again (it moves the bat).
             if not fall_back:
                 return None
             return self._inform(belief, particles, weights, joint_state, now)
         self.phase = STRIKING
         self._replanned = fall_back is False
-        return BatPlan(mode=STRIKE, strategy=self.strategy.name,
-                       strike_time=now + decision.contact_time, strike_angle=decision.angle,
-                       strike_rate=decision.rate, expected_cost=decision.expected_cost)
+        return plan
 
 
 __all__ = ["Planner", "PlannerConfig", "INFORMATION", "STRIKING", "SINUSOID", "STRIKE", "HOLD"]
