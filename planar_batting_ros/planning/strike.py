@@ -47,6 +47,14 @@ own margin keeps inside. So the test of :func:`is_feasible` is exact for the dou
 the final margins, and ``theta* + v1^2 / (2 a) <= angle_max`` (mirrored) whenever the
 trajectory has such a rest point.
 
+Which trajectory. Of the many that reach a target, the strike takes the batter's: move to the
+wind-up point ``theta* - sign(v1) v1^2 / (2 a)`` as fast as the limits allow and rest there,
+then swing from rest at the acceleration limit, for the last ``|v1| / a`` before t*. The bat is
+then still, out of the object's way, except for its first move and its swing, which is what the
+batting planner's rollouts assume (they hold the bat until just before the contact). When the
+wind-up point is out of the joint's range or out of reach in time, the single bang-coast-bang
+profile above runs over the whole duration instead.
+
 The nearest feasible target, when the requested one is not, minimises ``(theta - theta*)^2 +
 (RATE_WEIGHT (theta_dot - theta_dot*))^2`` over the reachable states at t*: the angle decides
 whether the bat meets the object there at all, the rate only how it leaves. After t* the bat
@@ -331,11 +339,61 @@ def plan_strike(config: BatConfig, now: float, theta: float, rate: float, strike
     else:
         angle1, rate1 = _nearest_reachable(config, duration, theta0, rate0, strike_angle,
                                            strike_rate)
+    segments = _wind_up_and_swing(config, duration, theta0, rate0, angle1, rate1)
+    if segments is None:
+        segments = _through(config, duration, theta0, rate0, angle1, rate1)
+    segments.append(_braking_segment(config, rate1))
+    return _trajectory(config, (now, theta0, rate0), segments,
+                       (float(strike_time), angle1, rate1), requested, feasible)
+
+
+def _through(config: BatConfig, duration, theta0, rate0, angle1, rate1) -> list:
+    """The bang-coast-bang profile from the start to the target, over the whole duration."""
     a = config.acceleration_limit
     cruise = _solve_cruise(config, duration, rate0, rate1, angle1 - theta0)
     t1, t3 = abs(cruise - rate0) / a, abs(rate1 - cruise) / a
     coast = max(duration - t1 - t3, 0.0)
-    segments = [(t1, math.copysign(a, cruise - rate0)), (coast, 0.0),
-                (t3, math.copysign(a, rate1 - cruise)), _braking_segment(config, rate1)]
-    return _trajectory(config, (now, theta0, rate0), segments,
-                       (float(strike_time), angle1, rate1), requested, feasible)
+    return [(t1, math.copysign(a, cruise - rate0)), (coast, 0.0),
+            (t3, math.copysign(a, rate1 - cruise))]
+
+
+def _shortest_stop_at(config: BatConfig, theta0: float, rate0: float, angle: float) -> float:
+    """The least time [s] to come to rest at ``angle`` from ``(theta0, rate0)`` (time-optimal:
+    full acceleration towards it, a coast at the rate limit if it is reached, full braking)."""
+    a, v = config.acceleration_limit, config.velocity_limit
+    stopping = rate0 * abs(rate0) / (2 * a)  # where braking alone would stop, from theta0
+    distance = angle - theta0
+    if abs(distance - stopping) < 1e-15:
+        return abs(rate0) / a
+    # Mirror so that the move is upwards.
+    direction = math.copysign(1.0, distance - stopping)
+    distance, rate0 = direction * distance, direction * rate0
+    peak = math.sqrt(max(a * distance + 0.5 * rate0 * rate0, 0.0))
+    if peak <= v:
+        return (peak - rate0) / a + peak / a
+    ramps = (v * v - rate0 * rate0) / (2 * a) + v * v / (2 * a)
+    return (v - rate0) / a + v / a + (distance - ramps) / v
+
+
+def _wind_up_and_swing(config: BatConfig, duration, theta0, rate0, angle1, rate1):
+    """Move to the wind-up point and rest there, then swing from rest at the acceleration limit
+    to ``(angle1, rate1)`` at the end; None when the wind-up point cannot be reached in time.
+
+    The batting planner's rollouts hold the bat until just before the contact and swing it
+    through (``planning.batting``); this is the joint's closest feasible version: the bat is at
+    rest, out of the object's way, except for its first move and the last ``|rate1| / a``.
+    The first move is the fastest one to rest at the wind-up point.
+    """
+    a = config.acceleration_limit
+    swing = abs(rate1) / a
+    wind_up = angle1 - math.copysign(rate1 * rate1 / (2 * a), rate1)
+    available = duration - swing
+    if available < 0 or not config.angle_min <= wind_up <= config.angle_max:
+        return None
+    shortest = _shortest_stop_at(config, theta0, rate0, wind_up)
+    if shortest > available:
+        return None
+    # A hair longer than the shortest, so that rounding cannot make the move infeasible.
+    move_time = min(shortest * (1 + 1e-9) + 1e-12, available)
+    move = _through(config, move_time, theta0, rate0, wind_up, 0.0)
+    return move + [(available - move_time, 0.0), (swing, math.copysign(a, rate1))]
