@@ -20,6 +20,8 @@ from planar_batting_ros.errors import PlanarBattingError
 
 # name: (module with main(argv) -> int, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "experiment": ("planar_batting_ros.experiments.batting",
+                   "Table I: strategies x trials, headless, in parallel"),
 }
 
 

@@ -95,9 +95,9 @@ class TrialResult:
 
 
 def estimator_for(world: WorldConfig, particles: int) -> EstimatorConfig:
-    """The filter of the experiment: the defaults, ``particles`` of them, the camera's noise."""
+    """The filter of the experiment: the defaults, ``particles`` of them, the world's impact
+    noise as process noise (the likelihood takes each camera's noise from the world)."""
     return EstimatorConfig(particle_count=particles,
-                           measurement_noise_stddev=world.camera.noise_stddev,
                            process_noise_stddev=world.impulse_noise_stddev).validate()
 
 
@@ -120,7 +120,7 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
     strategy = STRATEGIES[spec.strategy]
     rig = SimulatedRig(world, seed=world_seed, impact_noise=strategy.world_noise,
                        physics_period=PHYSICS_PERIOD)
-    camera_rng = np.random.default_rng(camera_seed)
+    camera_rngs = [np.random.default_rng(s) for s in camera_seed.spawn(len(world.cameras))]
     estimator = estimator_for(world, spec.particles)
     planner = Planner(strategy, world, estimator, spec.planner,
                       np.random.default_rng(planner_seed), rig.simulator)
@@ -129,7 +129,7 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
         pf = ParticleFilter(estimator, world, rig.simulator, np.random.default_rng(filter_seed))
     controller = (controller_factory or _controller)(world.bat)
     track = JointTrack()
-    per_frame = max(1, round(1.0 / (world.camera.rate * PHYSICS_PERIOD)))
+    per_frame = max(1, round(1.0 / (world.cameras[0].rate * PHYSICS_PERIOD)))
     plan = planner.decide(None, None, None, (rig.joint.theta, rig.joint.rate), rig.time)
     controller.set_plan(plan, rig.time, rig.joint.theta, rig.joint.rate)
     goal_events = 0
@@ -140,7 +140,7 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
         track.add(rig.time, rig.joint.theta, rig.joint.rate)
         if pf is None or (k + 1) % per_frame:
             continue
-        readings = camera_readings(rig.shapes, rig.object, world, camera_rng)
+        readings = camera_readings(rig.shapes, rig.object, world, camera_rngs)
         belief = fold_in(pf, readings, rig.time, track)
         if belief is None:
             continue
@@ -181,12 +181,16 @@ class Progress:
         self.stream.flush()
 
 
-def run_local(specs: list[TrialSpec], workers: int, progress: Progress | None = None
-              ) -> list[TrialResult]:
-    """The trials in ``workers`` local processes (1: in this process)."""
+def run_local(specs: list[TrialSpec], workers: int, progress: Progress | None = None,
+              deadline: float = math.inf) -> list[TrialResult]:
+    """The trials in ``workers`` local processes (1: in this process). No trial starts after
+    ``deadline`` seconds of wall time (those running finish)."""
     results = []
+    started = time.perf_counter()
     if workers <= 1:
         for spec in specs:
+            if time.perf_counter() - started > deadline:
+                break
             results.append(run_trial(spec))
             if progress:
                 progress.advance(f"{spec.strategy}{spec.trial}")
@@ -194,10 +198,15 @@ def run_local(specs: list[TrialSpec], workers: int, progress: Progress | None = 
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_trial, spec): spec for spec in specs}
         for future in as_completed(futures):
+            if future.cancelled():
+                continue
             results.append(future.result())
             if progress:
                 spec = futures[future]
                 progress.advance(f"{spec.strategy}{spec.trial}")
+            if time.perf_counter() - started > deadline:
+                for other in futures:
+                    other.cancel()
     return results
 
 
@@ -228,20 +237,33 @@ def run_dask(specs: list[TrialSpec], scheduler: str, progress: Progress | None =
 
 def make_specs(strategies, trials: int, duration: float, seed: int, world: WorldConfig,
                particles: int, planner: PlannerConfig) -> list[TrialSpec]:
-    """Closed-loop trials first (they are the long ones), then open loop."""
+    """Round by round (trial 0 of every strategy, then trial 1, ...), closed loop first within
+    a round (the long ones), so that a run cut short by ``--deadline`` still holds whole
+    rounds: every strategy on the same serves."""
     specs = [TrialSpec(s.name, i, seed, duration, world, particles, planner)
              for s in strategies for i in range(trials)]
-    return sorted(specs, key=lambda s: (not STRATEGIES[s.strategy].closed_loop, s.strategy,
-                                        s.trial))
+    return sorted(specs, key=lambda s: (s.trial, not STRATEGIES[s.strategy].closed_loop,
+                                        s.strategy))
+
+
+def whole_rounds(results: list[TrialResult], strategies) -> list[TrialResult]:
+    """The results of the trials that every strategy completed (common random numbers)."""
+    names = {s.name for s in strategies}
+    done: dict[int, set] = {}
+    for r in results:
+        done.setdefault(r.trial, set()).add(r.strategy)
+    complete = {t for t, got in done.items() if got >= names}
+    return [r for r in results if r.trial in complete]
 
 
 def run_experiment(specs: list[TrialSpec], workers: int = 2, scheduler: str | None = None,
-                   progress: Progress | None = None) -> list[TrialResult]:
+                   progress: Progress | None = None, deadline: float = math.inf
+                   ) -> list[TrialResult]:
     """Every trial through the chosen executor; results sorted by (strategy, trial)."""
     if scheduler:
         results = run_dask(specs, scheduler, progress)
     else:
-        results = run_local(specs, workers, progress)
+        results = run_local(specs, workers, progress, deadline)
     return sorted(results, key=lambda r: (r.strategy, r.trial))
 
 
@@ -338,6 +360,9 @@ def parse_args(argv):
                         help="Dask scheduler address (tcp://host:port): run there instead")
     parser.add_argument("--out", default="results/experiment", help="output directory")
     parser.add_argument("--no-plot", dest="plot", action="store_false", help="no PNG")
+    parser.add_argument("--deadline", type=float, default=math.inf,
+                        help="start no trial after this many seconds of wall time; the tables "
+                             "keep the rounds every strategy completed (local executor)")
     args = parser.parse_args(argv)
     if args.trials < 1:
         raise ConfigError(f"--trials must be >= 1, got {args.trials}")
@@ -367,13 +392,20 @@ def main(argv=None) -> int:
     specs = make_specs(args.strategies, args.trials, args.duration, args.seed,
                        args.world_config, args.particles, args.planner)
     started = time.perf_counter()
-    results = run_experiment(specs, args.workers, args.scheduler, Progress(len(specs)))
+    results = run_experiment(specs, args.workers, args.scheduler, Progress(len(specs)),
+                             args.deadline)
     wall = time.perf_counter() - started
+    ran = len(results)
+    results = whole_rounds(results, args.strategies)
+    args.trials = len({r.trial for r in results})
+    if not results:
+        raise ConfigError("no round of trials completed before the deadline")
     deltas = args.world_config.goal.deltas
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(results, deltas, caption_of(args))
-    table += f"\nWall time {wall:.0f} s for {len(specs)} trials.\n"
+    table += (f"\nWall time {wall:.0f} s for {ran} trials ({len(results)} in whole rounds) "
+              f"with {args.workers if not args.scheduler else 'a Dask cluster'} workers.\n")
     (out / "table1.md").write_text(table)
     (out / "trials.csv").write_text(trials_csv(results, deltas))
     if args.plot:

@@ -91,7 +91,9 @@ class InformationLookahead:
         pf.log_weights = np.log(np.maximum(w / w.sum(), 1e-300))
         pf.time = now
         pf.rejected_count = pf.dropped_count = 0
-        pf._recovery = type(pf._recovery)()  # the look-ahead starts its averages afresh
+        pf.frames = 0
+        # The look-ahead starts its recovery averages afresh (it injects nothing anyway).
+        pf._recovery = [type(r)() for r in pf._recovery]
         return pf
 
     def decide(self, particles: BodyState, weights: np.ndarray, truth: BodyState,
@@ -115,7 +117,7 @@ class InformationLookahead:
                 previous = t
                 in_play = bool(self.simulator.in_play(body)[0])
                 readings = camera_readings(shapes, body if in_play else None, self.world,
-                                           self.rng)
+                                           [self.rng] * len(self.world.cameras))
                 belief = fold_in(pf, readings, float(t), track)
                 if belief is not None:
                     entropies[c, f] = belief.entropy

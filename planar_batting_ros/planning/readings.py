@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.camera import CameraReading
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import Belief, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
@@ -21,15 +20,20 @@ from planar_batting_ros.core.state import BodyState
 
 
 def camera_readings(shapes: ShapeCatalog, body: BodyState | None, world: WorldConfig,
-                    rng: np.random.Generator):
-    """The noisy reading of one body (None: no object on the table) by the world's camera.
+                    rngs) -> list[CameraReading]:
+    """The noisy readings of one body (None: no object on the table) by every camera of the
+    world, in its order; camera i draws its noise from ``rngs[i]``.
 
-    Returns what :func:`fold_in` takes: today one :class:`CameraReading`.
+    Returns what :func:`fold_in` takes.
     """
-    if body is None:
-        return camera_model.CameraReading(False, math.nan, math.nan)
-    u_low, u_high, in_front = camera_model.project(shapes, body, world.camera)
-    return camera_model.observe(u_low[0], u_high[0], in_front[0], world.camera, rng)
+    readings = []
+    for camera, rng in zip(world.cameras, rngs, strict=True):
+        if body is None:
+            readings.append(CameraReading(False, math.nan, math.nan))
+            continue
+        u_low, u_high, in_front = camera_model.project(shapes, body, camera)
+        readings.append(camera_model.observe(u_low[0], u_high[0], in_front[0], camera, rng))
+    return readings
 
 
 def fold_in(pf: ParticleFilter, readings, stamp: float, track: JointTrack) -> Belief | None:
