@@ -34,6 +34,8 @@ CONSOLE_SCRIPTS = [
     'world_sim = planar_batting_ros.nodes.world_sim:main',
     'camera = planar_batting_ros.nodes.camera:main',
     'estimator = planar_batting_ros.nodes.estimator:main',
+    'planner = planar_batting_ros.nodes.planner:main',
+    'bat_controller = planar_batting_ros.nodes.bat_controller:main',
     'planar-batting = planar_batting_ros.cli:main',
 ]
 

@@ -8,11 +8,21 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
-from planar_batting_msgs.msg import Belief, CameraSegment, ObjectState, ParticleSet, WorldEvent
+from planar_batting_msgs.msg import (
+    BatPlan,
+    Belief,
+    CameraSegment,
+    ObjectState,
+    ParticleSet,
+    WorldEvent,
+)
 from sensor_msgs.msg import JointState
 
+from planar_batting_ros.core import estimator as filtering
 from planar_batting_ros.core import rig
 from planar_batting_ros.core.camera import CameraReading
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.planning import plan as bat_plans
 
 BAT_JOINT = "bat_joint"
 WORLD_FRAME = "world"
@@ -169,6 +179,20 @@ def particle_rows(msg: ParticleSet) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack(columns + [shape]), np.frombuffer(msg.weight, dtype=np.float64)
 
 
+def belief_summary(msg: Belief) -> filtering.Belief:
+    """Core :class:`~planar_batting_ros.core.estimator.Belief` from a Belief message (the
+    message carries no count of dropped segments: 0)."""
+    return filtering.Belief(
+        stamp=to_seconds(msg.header.stamp), best=BodyState.from_matrix(object_row(msg.best)),
+        mean=object_row(msg.mean),
+        position_covariance=np.asarray(msg.position_covariance, dtype=float).reshape(2, 2),
+        entropy=float(msg.entropy),
+        shape_probability=np.asarray(msg.shape_probability, dtype=float),
+        effective_sample_size=float(msg.effective_sample_size),
+        particle_count=int(msg.particle_count),
+        rejected_count=int(msg.rejected_measurement_count), dropped_count=0)
+
+
 def belief(summary, stamp: float) -> Belief:
     """Belief message from a core :class:`~planar_batting_ros.core.estimator.Belief`."""
     msg = Belief()
@@ -183,3 +207,52 @@ def belief(summary, stamp: float) -> Belief:
     msg.particle_count = int(summary.particle_count)
     msg.rejected_measurement_count = int(summary.rejected_count)
     return msg
+
+
+# BatPlan's modes, both ways; a message's unknown mode becomes a mode name the controller
+# refuses (with a warning), not an exception in a callback.
+PLAN_MODES = {bat_plans.HOLD: BatPlan.MODE_HOLD, bat_plans.SINUSOID: BatPlan.MODE_SINUSOID,
+              bat_plans.STRIKE: BatPlan.MODE_STRIKE}
+_PLAN_MODE_NAMES = {code: name for name, code in PLAN_MODES.items()}
+# builtin_interfaces/Time has an int32 second: "no end" (inf) travels as its largest value.
+TIME_NEVER = Time(sec=2**31 - 1, nanosec=999_999_999)
+
+
+def _plan_time(seconds: float) -> Time:
+    """A plan's time as a Time: inf as TIME_NEVER; NaN (a field the mode does not use) as 0."""
+    if math.isinf(seconds) and seconds > 0:
+        return TIME_NEVER
+    if not math.isfinite(seconds) or seconds < 0:
+        return Time()
+    return to_time(min(seconds, to_seconds(TIME_NEVER)))
+
+
+def _plan_seconds(stamp: Time) -> float:
+    return math.inf if stamp.sec >= TIME_NEVER.sec else to_seconds(stamp)
+
+
+def bat_plan(plan: bat_plans.BatPlan) -> BatPlan:
+    """BatPlan message from a core plan; its header stamp is the plan's ``stamp``."""
+    msg = BatPlan()
+    msg.header.stamp = _plan_time(plan.stamp)
+    msg.header.frame_id = WORLD_FRAME
+    msg.mode = PLAN_MODES[plan.mode]
+    msg.strategy = plan.strategy
+    msg.amplitude, msg.angular_frequency = float(plan.amplitude), float(plan.frequency)
+    msg.start_time, msg.end_time = _plan_time(plan.start_time), _plan_time(plan.end_time)
+    msg.strike_time = _plan_time(plan.strike_time)
+    msg.strike_angle = float(plan.strike_angle)
+    msg.strike_angular_velocity = float(plan.strike_rate)
+    msg.expected_cost, msg.planning_time = float(plan.expected_cost), float(plan.planning_time)
+    return msg
+
+
+def plan_from_message(msg: BatPlan) -> bat_plans.BatPlan:
+    """Core plan from a BatPlan message (an unknown mode keeps its number in the name)."""
+    return bat_plans.BatPlan(
+        mode=_PLAN_MODE_NAMES.get(msg.mode, f"unknown mode {msg.mode}"),
+        strategy=msg.strategy, amplitude=msg.amplitude, frequency=msg.angular_frequency,
+        start_time=_plan_seconds(msg.start_time), end_time=_plan_seconds(msg.end_time),
+        strike_time=_plan_seconds(msg.strike_time), strike_angle=msg.strike_angle,
+        strike_rate=msg.strike_angular_velocity, expected_cost=msg.expected_cost,
+        planning_time=msg.planning_time, stamp=_plan_seconds(msg.header.stamp))

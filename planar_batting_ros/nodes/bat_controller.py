@@ -1,0 +1,111 @@
+"""bat_controller: ``planner/bat_plan`` + ``joint_states`` -> ``bat/joint_command``.
+
+Every ``1 / rate`` seconds of the node's clock (sim time when ``use_sim_time`` is true: an
+rclpy timer on the node's clock fires on /clock's time) it publishes one setpoint on
+``bat/joint_command``: sensor_msgs/JointState, joint ``bat_joint``, position [rad] and velocity
+[rad/s], stamped with the clock's time. The setpoints come from a core
+:class:`~planar_batting_ros.planning.controller.BatController`: HOLD brakes to rest and holds,
+SINUSOID follows Eq. (10) until its end, STRIKE reaches the plan's (angle, rate) at its strike
+time and brakes. Whatever the plan (malformed, stale, out of range, NaN, unknown mode), the
+setpoints stay within the world's joint limits (``world_config``'s ``bat`` section); a refused
+or changed plan is logged once, as a warning, and the bat holds.
+
+Before the first ``joint_states`` message it publishes nothing: there is no state to hold. A
+plan that arrives before it waits for it.
+
+QoS: plans and commands are events (``EVENT_QOS``), joint states a sensor stream.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from planar_batting_msgs.msg import BatPlan
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.common import (
+    EVENT_QOS,
+    SENSOR_QOS,
+    declare,
+    default_config_path,
+    run,
+)
+from planar_batting_ros.planning.controller import BatController as ControllerCore
+
+
+class BatController(Node):
+    NODE_NAME = "bat_controller"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        path = declare(self, "world_config", default_config_path("world.yaml"),
+                       "path of the world YAML (its bat section: the joint's limits)",
+                       read_only=True)
+        rate = declare(self, "rate", 200.0, "setpoints per second of the node's clock [Hz]",
+                       low=50.0, high=2000.0, read_only=True)
+        stale_after = declare(self, "stale_after", 0.05,
+                              "how late a strike may arrive and still be taken as due now [s]",
+                              low=0.0, high=10.0)
+        world = load_world_config(path)
+        self.period = 1.0 / rate
+        self.core = ControllerCore(world.bat, stale_after=stale_after, period=self.period)
+        self.joint: tuple[float, float] | None = None
+        self.pending_plan = None
+        self.plans_received = self.plans_refused = self.commands_sent = 0
+        self.command_pub = self.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
+        self.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, EVENT_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
+        # On the node's clock: with use_sim_time it fires on /clock's time.
+        self.timer = self.create_timer(self.period, self._on_tick)
+        self.get_logger().info(f"bat_controller: {rate:g} Hz setpoints, limits from "
+                               f"{path}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint(self, msg: JointState) -> None:
+        joint = conversions.bat_joint(msg)
+        if joint is None:
+            return
+        self.joint = joint
+        if self.pending_plan is not None:
+            plan, self.pending_plan = self.pending_plan, None
+            self._take(plan)
+
+    def _on_plan(self, msg: BatPlan) -> None:
+        self.plans_received += 1
+        plan = conversions.plan_from_message(msg)
+        if self.joint is None:
+            self.pending_plan = plan  # taken with the first joint state
+            return
+        self._take(plan)
+
+    def _take(self, plan) -> None:
+        warning = self.core.set_plan(plan, self._now(), *self.joint)
+        if warning is not None:
+            self.plans_refused += warning.startswith("refused")
+            self.get_logger().warning(f"bat_controller: {warning}")
+
+    def _on_tick(self) -> None:
+        if self.joint is None:
+            return
+        now = self._now()
+        theta, rate = self.core.command(now, *self.joint)
+        self.command_pub.publish(conversions.joint_state(theta, rate, now))
+        self.commands_sent += 1
+
+    def close(self) -> None:
+        # Printed, not logged: at shutdown the logging context may already be gone.
+        print(f"bat_controller: {self.commands_sent} setpoints, {self.plans_received} plans, "
+              f"{self.plans_refused} refused", file=sys.stderr, flush=True)
+
+
+def main(args=None):
+    run(BatController, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,155 @@
+"""The bat_controller node in-process: defaults, parameters, plans in and setpoints out."""
+
+import math
+
+import pytest
+import rclpy
+from planar_batting_msgs.msg import BatPlan
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import BatConfig
+from planar_batting_ros.errors import ConfigError
+from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.bat_controller import BatController
+from planar_batting_ros.planning.plan import STRIKE
+from planar_batting_ros.planning.plan import BatPlan as CorePlan
+
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LIMITS = BatConfig()
+
+
+@pytest.fixture
+def context():
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+class Rig:
+    """The node, a probe that plays the arm (and the clock), one executor."""
+
+    def __init__(self, context, overrides=()):
+        self.node = BatController(context=context, parameter_overrides=list(overrides))
+        self.probe = rclpy.create_node("bat_controller_probe", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+        self.commands = []
+        self.probe.create_subscription(JointState, "bat/joint_command", self.commands.append,
+                                       QOS)
+        self.joints = self.probe.create_publisher(JointState, "joint_states", QOS)
+        self.plans = self.probe.create_publisher(BatPlan, "planner/bat_plan", QOS)
+        self.clock = self.probe.create_publisher(Clock, "/clock", QOS)
+        assert self.spin_until(lambda: self.joints.get_subscription_count() >= 1
+                               and self.plans.get_subscription_count() >= 1
+                               and self.probe.count_publishers("bat/joint_command") >= 1)
+
+    def spin_until(self, predicate, timeout=20.0):
+        for _ in range(int(timeout / 0.005)):
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.005)
+        return False
+
+    def close(self):
+        self.executor.shutdown()
+        self.probe.destroy_node()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def rig(context, request):
+    rig = Rig(context, getattr(request, "param", ()))
+    try:
+        yield rig
+    finally:
+        rig.close()
+
+
+def _setpoint(msg):
+    assert list(msg.name) == ["bat_joint"]
+    return msg.position[0], msg.velocity[0]
+
+
+def _within_limits(setpoint):
+    theta, rate = setpoint
+    return (math.isfinite(theta) and math.isfinite(rate)
+            and LIMITS.angle_min <= theta <= LIMITS.angle_max
+            and abs(rate) <= LIMITS.velocity_limit)
+
+
+def test_defaults(rig):
+    node = rig.node
+    assert node.get_parameter("rate").value == 200.0
+    assert node.get_parameter("stale_after").value == 0.05
+    assert node.core.config == LIMITS  # world.yaml's bat
+    assert node.get_parameter("use_sim_time").value is False
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("rate", 10.0, "'rate' must be a number with a decimal point in [50.0, 2000.0], got 10.0"),
+    ("stale_after", -1.0, "'stale_after' must be"),
+    ("world_config", "/nonexistent/world.yaml", "cannot read world config"),
+])
+def test_bad_parameters_are_refused_with_one_line(context, name, value, words):
+    with pytest.raises(ConfigError) as error:
+        BatController(context=context, parameter_overrides=[Parameter(name, value=value)])
+    assert words in str(error.value) and "\n" not in str(error.value)
+
+
+def test_no_setpoint_before_a_joint_state_then_it_holds_it(rig):
+    rig.spin_until(lambda: False, timeout=0.1)
+    assert rig.commands == []
+    rig.joints.publish(conversions.joint_state(0.2, 0.0, 0.0))
+    assert rig.spin_until(lambda: len(rig.commands) >= 5)
+    assert all(_setpoint(c) == pytest.approx((0.2, 0.0)) for c in rig.commands)
+
+
+def test_a_strike_plan_in_strike_setpoints_out_and_a_bad_plan_is_refused(rig):
+    rig.joints.publish(conversions.joint_state(-0.2, 0.0, 0.0))
+    assert rig.spin_until(lambda: len(rig.commands) >= 1)
+    now = rig.node.get_clock().now().nanoseconds * 1e-9
+    plan = CorePlan(mode=STRIKE, strategy="C", strike_time=now + 1.0, strike_angle=0.3,
+                    strike_rate=0.8, stamp=now)
+    rig.plans.publish(conversions.bat_plan(plan))
+    assert rig.spin_until(lambda: rig.node.plans_received == 1)
+    first = len(rig.commands)
+    # The arm does not move in this test, so the node plans from -0.2 at rest: it winds up
+    # (moves towards theta* - v^2 / 2a) first.
+    assert rig.spin_until(lambda: len(rig.commands) >= first + 20)
+    wind_up = 0.3 - 0.8 ** 2 / (2 * rig.node.core.strike_config.acceleration_limit)
+    angles = [_setpoint(c)[0] for c in rig.commands[first:]]
+    assert angles[-1] > angles[0] and angles[-1] <= wind_up + 1e-9
+    bad = conversions.bat_plan(plan)
+    bad.mode = 9
+    rig.plans.publish(bad)
+    assert rig.spin_until(lambda: rig.node.plans_received == 2)
+    assert rig.node.plans_refused == 1
+    assert "unknown mode 9" in rig.node.core.warning
+    count = len(rig.commands)
+    assert rig.spin_until(lambda: len(rig.commands) >= count + 10)
+    assert all(_within_limits(_setpoint(c)) for c in rig.commands)
+
+
+@pytest.mark.parametrize("rig", [[Parameter("use_sim_time", value=True)]], indirect=True)
+def test_on_sim_time_setpoints_follow_the_clock(rig):
+    rig.joints.publish(conversions.joint_state(0.0, 0.0, 0.0))
+    assert rig.spin_until(lambda: rig.node.joint is not None)
+    rig.spin_until(lambda: False, timeout=0.2)
+    assert rig.commands == []  # no /clock yet: sim time stands still at 0
+    for k in range(1, 41):  # 0.2 s of sim time in 5 ms steps
+        rig.clock.publish(Clock(clock=conversions.to_time(0.005 * k)))
+        rig.spin_until(lambda: False, timeout=0.01)
+    assert rig.spin_until(lambda: len(rig.commands) >= 10)
+    stamps = [conversions.to_seconds(c.header.stamp) for c in rig.commands]
+    assert all(0.0 < s <= 0.2 + 1e-9 for s in stamps)
+    assert stamps == sorted(stamps)
