@@ -1,0 +1,183 @@
+"""planner: ``estimator/particles`` + ``estimator/belief`` + ``joint_states`` -> a BatPlan.
+
+A thin node around the core :class:`~planar_batting_ros.planning.planner.Planner` (Table I's
+strategy ``strategy``, "A" .. "J"). Each belief is paired with the particle set of the same
+stamp (the estimator publishes both per update; they may arrive in either order) and handed to
+``Planner.decide`` with the newest measured joint state, at the belief's stamp; when the
+decision is a new plan it is published on ``planner/bat_plan`` (BatPlan, stamped with that
+time) and logged with its planning time (``BatPlan.planning_time``, the decision's wall time
+[s]). A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
+publishes its one sinusoid at its first joint state and needs no estimator.
+
+Parameters: ``strategy``, ``world_config``, ``random_seed``, and every field of
+:class:`~planar_batting_ros.planning.planner.PlannerConfig` (validated by it at start-up).
+The look-ahead's filter runs with :class:`EstimatorConfig`'s defaults. QoS: beliefs, particles
+and joint states as sensor streams; plans as events.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+from planar_batting_msgs.msg import BatPlan, Belief, ParticleSet
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.core.warm_up import compile_kernels
+from planar_batting_ros.errors import PlanarBattingError
+from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.common import (
+    EVENT_QOS,
+    SENSOR_QOS,
+    declare,
+    default_config_path,
+    run,
+    seeded_sequence,
+)
+from planar_batting_ros.planning.plan import HOLD
+from planar_batting_ros.planning.planner import Planner as PlannerCore
+from planar_batting_ros.planning.planner import PlannerConfig
+from planar_batting_ros.planning.strategies import STRATEGIES
+
+PAIRING_WINDOW = 1.0  # [s] a belief waits this long (in stamps) for its particle set
+
+
+def declare_planner_settings(node: Node) -> PlannerConfig:
+    """One ROS parameter per PlannerConfig field; returns the validated settings."""
+    defaults = PlannerConfig()
+    values = {}
+    for field in dataclasses.fields(PlannerConfig):
+        default = getattr(defaults, field.name)
+        if isinstance(default, tuple):
+            default = [float(v) for v in default]
+        value = declare(node, field.name, default,
+                        f"planner setting {field.name} (PlannerConfig in planning/planner.py)",
+                        read_only=True)
+        values[field.name] = tuple(value) if isinstance(value, list) else value
+    try:
+        return PlannerConfig(**values).validate()
+    except PlanarBattingError:
+        raise
+    except (TypeError, ValueError) as error:
+        raise PlanarBattingError(f"planner settings: {error}") from error
+
+
+class Planner(Node):
+    NODE_NAME = "planner"
+
+    def __init__(self, **kwargs):
+        # Compiled (or loaded) before the node joins the graph (the rollouts' kernels).
+        compile_kernels()
+        super().__init__(self.NODE_NAME, **kwargs)
+        name = declare(self, "strategy", "C",
+                       f"Table I's strategy: one of {', '.join(STRATEGIES)}", read_only=True)
+        path = declare(self, "world_config", default_config_path("world.yaml"),
+                       "path of the world YAML (the rollouts' physics, the bat, the goal)",
+                       read_only=True)
+        seed = declare(self, "random_seed", 2, "seed of the planner's draws; -1: entropy",
+                       low=-1, high=2**31 - 1, read_only=True)
+        settings = declare_planner_settings(self)
+        world = load_world_config(path)
+        rng = np.random.default_rng(seeded_sequence(seed))
+        self.core = PlannerCore(name, world, settings=settings, rng=rng)
+        self.joint: tuple[float, float] | None = None
+        self.beliefs: dict[float, Belief] = {}  # waiting for their particle sets, by stamp
+        self.particle_sets: dict[float, ParticleSet] = {}  # waiting for their beliefs
+        self.published = None  # the last plan published (core BatPlan)
+        self.planning_times: list[float] = []
+        self.plan_pub = self.create_publisher(BatPlan, "planner/bat_plan", EVENT_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
+        self.create_subscription(Belief, "estimator/belief", self._on_belief, SENSOR_QOS)
+        self.create_subscription(ParticleSet, "estimator/particles", self._on_particles,
+                                 SENSOR_QOS)
+        self.get_logger().info(f"planner: strategy {self.core.strategy.name} "
+                               f"({self.core.strategy.description}), seed {seed}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_joint(self, msg: JointState) -> None:
+        joint = conversions.bat_joint(msg)
+        if joint is None:
+            return
+        self.joint = joint
+        if self.published is None:
+            # Open loop: the one sinusoid; closed loop: HOLD until the first belief.
+            now = conversions.to_seconds(msg.header.stamp)
+            self._publish(self.core.decide(None, None, None, joint, now), now)
+
+    def _on_belief(self, msg: Belief) -> None:
+        stamp = conversions.to_seconds(msg.header.stamp)
+        self.beliefs[stamp] = msg
+        self._decide_if_paired(stamp)
+
+    def _on_particles(self, msg: ParticleSet) -> None:
+        stamp = conversions.to_seconds(msg.header.stamp)
+        self.particle_sets[stamp] = msg
+        self._decide_if_paired(stamp)
+
+    def _decide_if_paired(self, stamp: float) -> None:
+        self._forget_before(stamp - PAIRING_WINDOW)
+        if stamp not in self.beliefs or stamp not in self.particle_sets:
+            return
+        belief_msg, particle_msg = self.beliefs.pop(stamp), self.particle_sets.pop(stamp)
+        if self.joint is None or not self.core.needs_filter:
+            return
+        rows, weights = conversions.particle_rows(particle_msg)
+        if len(weights) == 0:
+            return
+        plan = self.core.decide(conversions.belief_summary(belief_msg),
+                                BodyState.from_matrix(rows), weights / weights.sum(),
+                                self.joint, stamp)
+        self._publish(plan, stamp)
+
+    def _forget_before(self, stamp: float) -> None:
+        """Drop unpaired messages stamped before ``stamp`` (their partner was lost)."""
+        for waiting in (self.beliefs, self.particle_sets):
+            for old in [s for s in waiting if s < stamp]:
+                del waiting[old]
+
+    def _publish(self, plan, now: float) -> None:
+        if plan is self.published:
+            return
+        if (self.published is not None and plan.mode == HOLD
+                and self.published.mode == HOLD):
+            return  # still holding
+        self.published = plan
+        if plan.stamp == 0.0 and now:
+            plan = dataclasses.replace(plan, stamp=now)
+        self.plan_pub.publish(conversions.bat_plan(plan))
+        self.planning_times.append(plan.planning_time)
+        self.get_logger().info(_describe(plan))
+
+    def close(self) -> None:
+        if self.planning_times:
+            ms = 1e3 * np.asarray(self.planning_times)
+            print(f"planner: {len(ms)} plans, planning time p50 {np.median(ms):.1f} ms, "
+                  f"max {ms.max():.1f} ms", file=sys.stderr, flush=True)
+
+
+def _describe(plan) -> str:
+    """One log line per decision, with its planning time."""
+    head = f"planner: {plan.strategy} at {plan.stamp:.3f} s: {plan.mode}"
+    if plan.mode == "sinusoid":
+        body = (f" A {plan.amplitude:.3f} rad, omega {plan.frequency:.2f} rad/s, from "
+                f"{plan.start_time:.3f} to {plan.end_time:.3f} s")
+    elif plan.mode == "strike":
+        body = (f" {plan.strike_angle:.4f} rad, {plan.strike_rate:.4f} rad/s at "
+                f"{plan.strike_time:.3f} s, expected cost {plan.expected_cost:.3g} m^2")
+    else:
+        body = ""
+    return f"{head}{body}; planned in {1e3 * plan.planning_time:.1f} ms"
+
+
+def main(args=None):
+    run(Planner, args)
+
+
+if __name__ == "__main__":
+    main()
