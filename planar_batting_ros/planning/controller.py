@@ -37,9 +37,10 @@ Setpoints and the arm. Sampling a trajectory at the start ``t`` of each period o
 ``period`` as ``(theta(t), theta_dot(t + period))`` is what :class:`~planar_batting_ros.core.
 bat.JointFollower` (the world's arm) follows exactly on a constant-acceleration segment: the
 velocity it is asked for is the one it reaches at the period's end, and its position error stays
-zero. Sampling both at ``t`` would leave the arm one period behind in rate (it then misses the
-strike's target by up to 0.04 rad and 0.16 rad/s, against 0.001 rad and 0.003 rad/s:
-``test/core/test_strike.py``).
+zero. Sampling both at ``t`` would
+leave the arm one period behind in rate: it then misses a strike's target by up to 0.037 rad
+and 0.27 rad/s (500 random feasible targets), against 2e-5 rad and 2.4e-3 rad/s
+(``planning.strike``'s docstring).
 """
 
 from __future__ import annotations
