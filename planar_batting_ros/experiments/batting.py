@@ -41,7 +41,7 @@ import numpy as np
 from planar_batting_ros.core.config import WorldConfig, load_world_config
 from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
-from planar_batting_ros.core.rig import GOAL_PASS, SimulatedRig
+from planar_batting_ros.core.rig import GOAL_PASS, IMPACT_BAT, IMPACT_WALL, SimulatedRig
 from planar_batting_ros.errors import ConfigError, PlanarBattingError
 from planar_batting_ros.planning.planner import Planner, PlannerConfig
 from planar_batting_ros.planning.readings import camera_readings, fold_in
@@ -92,6 +92,8 @@ class TrialResult:
     goal_events: int  # GOAL_PASS events of the rig (equals sum(passes))
     wall_seconds: float
     decision_times: list[float] = field(default_factory=list)  # [s]
+    impacts: int = 0  # bat and wall impacts of the world (a fingerprint of the trajectory)
+    first_serve: tuple[float, float] = (math.nan, math.nan)  # where the first object appeared
 
 
 def estimator_for(world: WorldConfig, particles: int) -> EstimatorConfig:
@@ -132,11 +134,15 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
     per_frame = max(1, round(1.0 / (world.cameras[0].rate * PHYSICS_PERIOD)))
     plan = planner.decide(None, None, None, (rig.joint.theta, rig.joint.rate), rig.time)
     controller.set_plan(plan, rig.time, rig.joint.theta, rig.joint.rate)
-    goal_events = 0
+    goal_events = impacts = 0
+    first_serve = (math.nan, math.nan)
     for k in range(round(spec.duration / PHYSICS_PERIOD)):
         setpoint = controller.command(rig.time, rig.joint.theta, rig.joint.rate)
         events = rig.step(*setpoint)
         goal_events += sum(e.kind == GOAL_PASS for e in events)
+        impacts += sum(e.kind in (IMPACT_BAT, IMPACT_WALL) for e in events)
+        if rig.serve_count == 1 and not math.isfinite(first_serve[0]):
+            first_serve = tuple(float(v) for v in rig.object.position[0])
         track.add(rig.time, rig.joint.theta, rig.joint.rate)
         if pf is None or (k + 1) % per_frame:
             continue
@@ -151,7 +157,8 @@ def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
             controller.set_plan(plan, rig.time, rig.joint.theta, rig.joint.rate)
     passes = tuple(int(p) for p in rig.referee.passes)
     return TrialResult(spec.strategy, spec.trial, spec.seed, passes, rig.serve_count,
-                       goal_events, time.perf_counter() - started, list(planner.decision_times))
+                       goal_events, time.perf_counter() - started, list(planner.decision_times),
+                       impacts, first_serve)
 
 
 # -- executors --------------------------------------------------------------------------------
@@ -314,12 +321,13 @@ def trials_csv(results: list[TrialResult], deltas) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["strategy", "trial", "seed", "serves", *(f"delta_{d:.2f}" for d in deltas),
-                     "wall_seconds", "decisions", "decision_median_s", "decision_max_s"])
+                     "impacts", "wall_seconds", "decisions", "decision_median_s",
+                     "decision_max_s"])
     for r in results:
         times = np.array(r.decision_times)
         median = f"{np.median(times):.4f}" if len(times) else ""
         top = f"{times.max():.4f}" if len(times) else ""
-        writer.writerow([r.strategy, r.trial, r.seed, r.serves, *r.passes,
+        writer.writerow([r.strategy, r.trial, r.seed, r.serves, *r.passes, r.impacts,
                          f"{r.wall_seconds:.2f}", len(times), median, top])
     return buffer.getvalue()
 
