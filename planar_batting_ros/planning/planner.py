@@ -203,13 +203,17 @@ class Planner:
         return plan
 
     def _inform(self, belief, particles, weights, joint_state, now) -> BatPlan:
+        self.phase = INFORMATION
+        return self.plan_information(belief, particles, weights, joint_state, now)
+
+    def plan_information(self, belief, particles, weights, joint_state, now) -> BatPlan:
+        """The SINUSOID plan of §V-A's look-ahead from this belief (module docstring)."""
         cfg = self.settings
         decision = self.lookahead.decide(
             particles, weights, belief.best, joint_state, now, cfg.information_omegas,
             cfg.amplitude, cfg.lookahead, cfg.lookahead_frame_period,
             self.planning_noise_stddev, cfg.min_information_time)
         self.last_information = decision
-        self.phase = INFORMATION
         return BatPlan(mode=SINUSOID, strategy=self.strategy.name, amplitude=cfg.amplitude,
                        frequency=decision.omega, start_time=now, end_time=decision.end_time,
                        expected_cost=math.nan)
