@@ -19,6 +19,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rmw_implementation</exec_depend>
   <exec_depend>planar_batting_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

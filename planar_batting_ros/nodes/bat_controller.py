@@ -10,10 +10,17 @@ time and brakes. Whatever the plan (malformed, stale, out of range, NaN, unknown
 setpoints stay within the world's joint limits (``world_config``'s ``bat`` section); a refused
 or changed plan is logged once, as a warning, and the bat holds.
 
+With ``output`` ``joint_trajectory`` (or ``both``) it publishes, instead of (or next to) the
+setpoints, trajectory_msgs/JointTrajectory on ``bat/joint_trajectory`` for a ros2_control
+joint_trajectory_controller: the plan's setpoints from now over ``trajectory_horizon`` seconds,
+a point every ``trajectory_step``, stamped now (when the trajectory starts); sent when a plan
+is taken and again every half horizon, so that a new one always replaces the old before it
+runs out.
+
 Before the first ``joint_states`` message it publishes nothing: there is no state to hold. A
 plan that arrives before it waits for it.
 
-QoS: plans and commands are events (``EVENT_QOS``), joint states a sensor stream.
+QoS: plans, commands and trajectories are events (``EVENT_QOS``), joint states a sensor stream.
 """
 
 from __future__ import annotations
@@ -23,8 +30,10 @@ import sys
 from planar_batting_msgs.msg import BatPlan
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
     EVENT_QOS,
@@ -34,6 +43,8 @@ from planar_batting_ros.nodes.common import (
     run,
 )
 from planar_batting_ros.planning.controller import BatController as ControllerCore
+
+OUTPUTS = ("joint_state", "joint_trajectory", "both")
 
 
 class BatController(Node):
@@ -49,19 +60,37 @@ class BatController(Node):
         stale_after = declare(self, "stale_after", 0.05,
                               "how late a strike may arrive and still be taken as due now [s]",
                               low=0.0, high=10.0)
+        self.output = declare(self, "output", "joint_state",
+                              f"what to publish: {', '.join(OUTPUTS)} (bat/joint_command, "
+                              f"bat/joint_trajectory, both)", read_only=True)
+        if self.output not in OUTPUTS:
+            raise ConfigError(f"parameter 'output' must be one of {', '.join(OUTPUTS)}, "
+                              f"got {self.output!r}")
+        self.trajectory_horizon = declare(self, "trajectory_horizon", 2.0,
+                                          "span of each joint trajectory [s]", low=0.05,
+                                          high=60.0, read_only=True)
+        self.trajectory_step = declare(self, "trajectory_step", 0.02,
+                                       "time between a joint trajectory's points [s]",
+                                       low=0.001, high=1.0, read_only=True)
         world = load_world_config(path)
         self.period = 1.0 / rate
         self.core = ControllerCore(world.bat, stale_after=stale_after, period=self.period)
         self.joint: tuple[float, float] | None = None
         self.pending_plan = None
         self.plans_received = self.plans_refused = self.commands_sent = 0
-        self.command_pub = self.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
+        self.command_pub = self.trajectory_pub = None
+        if self.output in ("joint_state", "both"):
+            self.command_pub = self.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
+        if self.output in ("joint_trajectory", "both"):
+            self.trajectory_pub = self.create_publisher(JointTrajectory, "bat/joint_trajectory",
+                                                        EVENT_QOS)
+        self.next_trajectory = None  # when the next trajectory is due [s]; None: at once
         self.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, EVENT_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         # On the node's clock: with use_sim_time it fires on /clock's time.
         self.timer = self.create_timer(self.period, self._on_tick)
-        self.get_logger().info(f"bat_controller: {rate:g} Hz setpoints, limits from "
-                               f"{path}")
+        self.get_logger().info(f"bat_controller: {rate:g} Hz, output {self.output}, "
+                               f"limits from {path}")
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -88,13 +117,20 @@ class BatController(Node):
         if warning is not None:
             self.plans_refused += warning.startswith("refused")
             self.get_logger().warning(f"bat_controller: {warning}")
+        self.next_trajectory = None  # the new plan's trajectory goes out at the next tick
 
     def _on_tick(self) -> None:
         if self.joint is None:
             return
         now = self._now()
         theta, rate = self.core.command(now, *self.joint)
-        self.command_pub.publish(conversions.joint_state(theta, rate, now))
+        if self.command_pub is not None:
+            self.command_pub.publish(conversions.joint_state(theta, rate, now))
+        if self.trajectory_pub is not None and (self.next_trajectory is None
+                                                or now >= self.next_trajectory):
+            self.next_trajectory = now + 0.5 * self.trajectory_horizon
+            self.trajectory_pub.publish(conversions.joint_trajectory(
+                *self.core.preview(now, self.trajectory_horizon, self.trajectory_step), now))
         self.commands_sent += 1
 
     def close(self) -> None:

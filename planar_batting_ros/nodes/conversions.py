@@ -17,6 +17,7 @@ from planar_batting_msgs.msg import (
     WorldEvent,
 )
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from planar_batting_ros.core import estimator as filtering
 from planar_batting_ros.core import rig
@@ -101,6 +102,22 @@ def joint_state(theta: float, rate: float, stamp: float) -> JointState:
     msg.name = [BAT_JOINT]
     msg.position = [float(theta)]
     msg.velocity = [float(rate)]
+    return msg
+
+
+def joint_trajectory(times: np.ndarray, angles: np.ndarray, rates: np.ndarray,
+                     start: float) -> JointTrajectory:
+    """JointTrajectory of the bat joint: points at ``times`` [s] (on the clock), measured from
+    ``start`` (the header stamp, when a trajectory controller starts it)."""
+    msg = JointTrajectory()
+    msg.header.stamp = to_time(start)
+    msg.joint_names = [BAT_JOINT]
+    for t, theta, rate in zip(times, angles, rates):
+        point = JointTrajectoryPoint()
+        point.positions, point.velocities = [float(theta)], [float(rate)]
+        offset = to_time(max(float(t) - start, 0.0))
+        point.time_from_start.sec, point.time_from_start.nanosec = offset.sec, offset.nanosec
+        msg.points.append(point)
     return msg
 
 

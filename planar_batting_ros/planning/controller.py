@@ -9,6 +9,10 @@ Interface
   planning.plan.BatPlan` at ``now`` [s] with the joint at ``(theta, rate)`` [rad, rad/s]. Returns
   a one-line warning when the plan was refused or changed (also kept in ``warning``); the
   caller logs it once.
+- ``preview(now, horizon, step) -> (times, angles, rates)``: the setpoints the plan in force
+  will give from ``now`` to ``now + horizon`` [s], every ``step`` [s] (within the limits, as
+  ``command``'s): what a trajectory controller (ros2_control's joint_trajectory_controller) is
+  sent ahead, instead of one setpoint per period.
 - ``command(now, theta, rate) -> (theta_setpoint, rate_setpoint)`` [rad, rad/s], the setpoint
   for the control period that starts at ``now``; ``(theta, rate)`` is the joint's measured
   state (it starts the first hold). Always finite, within ``[angle_min, angle_max]`` and
@@ -190,6 +194,20 @@ class BatController:
         angle, _ = self._trajectory.sample(now)
         _, ahead = self._trajectory.sample(now + self.period)
         return self._within_limits(angle, ahead)
+
+    def preview(self, now: float, horizon: float, step: float):
+        """``(times, angles, rates)``, (K,) arrays [s, rad, rad/s]: the plan's setpoints from
+        ``now`` to ``now + horizon`` every ``step`` (the last at the horizon); empty before
+        the first plan or hold."""
+        if self._trajectory is None or not math.isfinite(now):
+            return np.empty(0), np.empty(0), np.empty(0)
+        count = max(1, int(math.ceil(horizon / step - 1e-9)))
+        times = now + np.minimum(step * np.arange(count + 1), horizon)
+        samples = [self._trajectory.sample(float(t)) for t in times]
+        angles = np.clip([a for a, _ in samples], self.config.angle_min, self.config.angle_max)
+        rates = np.clip([r for _, r in samples], -self.config.velocity_limit,
+                        self.config.velocity_limit)
+        return times, angles, rates
 
     def _measured(self, theta: float, rate: float) -> tuple[float, float]:
         """The measured state, with non-finite readings replaced by the middle of the range

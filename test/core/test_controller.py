@@ -164,3 +164,16 @@ def test_the_arm_on_fuzzed_plans_moves_within_its_limits_and_consistently(plan, 
     states = _run(controller, joint, now, now + 1.0)
     rates = np.array([controller.command(t, 0.0, 0.0)[1] for t, _, _ in states])
     assert np.all(np.abs(np.diff(rates)) <= CONFIG.acceleration_limit * PERIOD + 1e-9)
+
+
+def test_preview_is_what_the_commands_will_be():
+    controller = BatController(CONFIG)
+    assert len(controller.preview(0.0, 1.0, 0.1)[0]) == 0  # no plan yet
+    plan = BatPlan(mode=STRIKE, strike_time=1.0, strike_angle=0.2, strike_rate=0.5)
+    controller.set_plan(plan, 0.0, 0.0, 0.0)
+    times, angles, rates = controller.preview(0.0, 2.0, 0.05)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(2.0) and len(times) == 41
+    for t, theta in zip(times, angles):
+        assert controller.command(t, 0.0, 0.0)[0] == pytest.approx(theta)
+    assert angles[20] == pytest.approx(0.2) and rates[20] == pytest.approx(0.5)
+    assert all(_within_limits(s) for s in zip(angles, rates))

@@ -51,7 +51,8 @@ class Rig:
         self.clock = self.probe.create_publisher(Clock, "/clock", QOS)
         assert self.spin_until(lambda: self.joints.get_subscription_count() >= 1
                                and self.plans.get_subscription_count() >= 1
-                               and self.probe.count_publishers("bat/joint_command") >= 1)
+                               and (self.probe.count_publishers("bat/joint_command")
+                                    or self.probe.count_publishers("bat/joint_trajectory")))
 
     def spin_until(self, predicate, timeout=20.0):
         for _ in range(int(timeout / 0.005)):
@@ -153,3 +154,37 @@ def test_on_sim_time_setpoints_follow_the_clock(rig):
     stamps = [conversions.to_seconds(c.header.stamp) for c in rig.commands]
     assert all(0.0 < s <= 0.2 + 1e-9 for s in stamps)
     assert stamps == sorted(stamps)
+
+
+@pytest.mark.parametrize("rig", [[Parameter("output", value="joint_trajectory")]],
+                         indirect=True)
+def test_trajectory_output_sends_the_plan_ahead(rig):
+    from trajectory_msgs.msg import JointTrajectory
+    trajectories = []
+    rig.probe.create_subscription(JointTrajectory, "bat/joint_trajectory", trajectories.append,
+                                  QOS)
+    assert rig.spin_until(lambda: rig.probe.count_publishers("bat/joint_trajectory") >= 1)
+    rig.joints.publish(conversions.joint_state(0.1, 0.0, 0.0))
+    assert rig.spin_until(lambda: len(trajectories) >= 1)
+    now = rig.node.get_clock().now().nanoseconds * 1e-9
+    plan = CorePlan(mode=STRIKE, strike_time=now + 1.0, strike_angle=0.3, strike_rate=0.8)
+    rig.plans.publish(conversions.bat_plan(plan))
+    assert rig.spin_until(lambda: len(trajectories) >= 2)
+    strike = trajectories[1]
+    assert list(strike.joint_names) == ["bat_joint"]
+    offsets = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in strike.points]
+    assert offsets[0] == 0.0 and offsets[-1] == pytest.approx(2.0)
+    assert all(b > a for a, b in zip(offsets, offsets[1:]))
+    assert all(_within_limits((p.positions[0], p.velocities[0])) for p in strike.points)
+    # At the strike time (about 1 s after the trajectory's start) it is at the target.
+    start = conversions.to_seconds(strike.header.stamp)
+    at_strike = min(strike.points, key=lambda p: abs(
+        start + p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec - plan.strike_time))
+    assert at_strike.positions[0] == pytest.approx(0.3, abs=0.02)
+    assert rig.commands == []  # no setpoints on bat/joint_command with this output
+
+
+def test_an_unknown_output_is_refused(context):
+    with pytest.raises(ConfigError) as error:
+        BatController(context=context, parameter_overrides=[Parameter("output", value="ros")])
+    assert "'output' must be one of joint_state, joint_trajectory, both" in str(error.value)
