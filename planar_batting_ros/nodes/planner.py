@@ -6,7 +6,10 @@ stamp (the estimator publishes both per update; they may arrive in either order)
 ``Planner.decide`` with the newest measured joint state, at the belief's stamp; when the
 decision is a new plan it is published on ``planner/bat_plan`` (BatPlan, stamped with that
 time) and logged with its planning time (``BatPlan.planning_time``, the decision's wall time
-[s]). A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
+[s]). A strike decided too late (its strike time already past on the node's clock when the
+decision is done: a long decision near the contact) is not published, with a warning: the bat
+controller would refuse it and hold, while the plan it follows is still the best one it has.
+A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
 publishes its one sinusoid at its first joint state and needs no estimator.
 
 Parameters: ``strategy``, ``world_config``, ``random_seed``, and every field of
@@ -38,7 +41,7 @@ from planar_batting_ros.nodes.common import (
     run,
     seeded_sequence,
 )
-from planar_batting_ros.planning.plan import HOLD
+from planar_batting_ros.planning.plan import HOLD, STRIKE
 from planar_batting_ros.planning.planner import Planner as PlannerCore
 from planar_batting_ros.planning.planner import PlannerConfig
 from planar_batting_ros.planning.strategies import STRATEGIES
@@ -88,6 +91,8 @@ class Planner(Node):
         self.beliefs: dict[float, Belief] = {}  # waiting for their particle sets, by stamp
         self.particle_sets: dict[float, ParticleSet] = {}  # waiting for their beliefs
         self.published = None  # the last plan published (core BatPlan)
+        self.late = None  # the last plan decided too late to publish
+        self.late_decisions = 0
         self.planning_times: list[float] = []
         self.plan_pub = self.create_publisher(BatPlan, "planner/bat_plan", EVENT_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
@@ -142,7 +147,14 @@ class Planner(Node):
                 del waiting[old]
 
     def _publish(self, plan, now: float) -> None:
-        if plan is self.published:
+        if plan is self.published or plan is self.late:
+            return
+        if plan.mode == STRIKE and plan.strike_time < self._now():
+            self.late, self.late_decisions = plan, self.late_decisions + 1
+            self.get_logger().warning(
+                f"planner: not publishing a strike due at {plan.strike_time:.3f} s, decided "
+                f"for {now:.3f} s in {1e3 * plan.planning_time:.0f} ms: it is "
+                f"{self._now():.3f} s already ({self.late_decisions} so far)")
             return
         if (self.published is not None and plan.mode == HOLD
                 and self.published.mode == HOLD):
@@ -158,7 +170,8 @@ class Planner(Node):
         if self.planning_times:
             ms = 1e3 * np.asarray(self.planning_times)
             print(f"planner: {len(ms)} plans, planning time p50 {np.median(ms):.1f} ms, "
-                  f"max {ms.max():.1f} ms", file=sys.stderr, flush=True)
+                  f"max {ms.max():.1f} ms, {self.late_decisions} strikes decided too late",
+                  file=sys.stderr, flush=True)
 
 
 def _describe(plan) -> str:

@@ -188,3 +188,24 @@ def test_an_unknown_output_is_refused(context):
     with pytest.raises(ConfigError) as error:
         BatController(context=context, parameter_overrides=[Parameter("output", value="ros")])
     assert "'output' must be one of joint_state, joint_trajectory, both" in str(error.value)
+
+
+@pytest.mark.parametrize("executable, assignment, message", [
+    ("bat_controller", "rate:=10.0", "'rate' must be a number with a decimal point in "
+                                     "[50.0, 2000.0], got 10.0"),
+    ("bat_controller", "output:=ros", "'output' must be one of"),
+    ("planner", "strategy:=K", "unknown strategy 'K'"),
+])
+def test_the_executables_refuse_a_bad_parameter_with_one_line_and_exit_2(
+        ros_env, executable, assignment, message):
+    import subprocess
+
+    from planar_batting_ros import launching
+    result = subprocess.run([launching.executable_path(executable), "--ros-args", "-p",
+                             assignment], env=ros_env, capture_output=True, text=True,
+                            timeout=120)
+    errors = [line for line in result.stderr.splitlines() if "error" in line]
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert len(errors) == 1 and errors[0].startswith(f"{executable}: error: "), result.stderr
+    assert message in errors[0]

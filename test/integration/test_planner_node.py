@@ -140,3 +140,21 @@ def test_a_belief_and_its_particles_in_a_timed_plan_out(graph):
     assert plan.stamp == pytest.approx(1.0)
     assert plan.planning_time > 0.0
     assert graph.node.planning_times[-1] == plan.planning_time
+
+
+@pytest.mark.parametrize("graph", ["C"], indirect=True)
+def test_a_strike_decided_after_its_time_is_not_published(graph):
+    from planar_batting_ros.planning.plan import BatPlan as CorePlan
+    now = graph.node.get_clock().now().nanoseconds * 1e-9
+    late = CorePlan(mode="strike", strategy="C", strike_time=now - 0.1, strike_angle=0.1,
+                    strike_rate=0.5, planning_time=0.8, stamp=now - 0.9)
+    graph.node._publish(late, now - 0.9)
+    graph.node._publish(late, now - 0.9)  # the same decision again: one warning
+    in_time = CorePlan(mode="strike", strategy="C", strike_time=now + 5.0, strike_angle=0.1,
+                       strike_rate=0.5, planning_time=0.1, stamp=now)
+    graph.node._publish(in_time, now)
+    assert graph.spin_until(lambda: len(graph.plans) >= 1)
+    graph.spin_until(lambda: False, timeout=0.2)
+    assert graph.node.late_decisions == 1
+    assert [conversions.plan_from_message(p).strike_time for p in graph.plans] == \
+        pytest.approx([now + 5.0])

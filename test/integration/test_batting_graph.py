@@ -1,0 +1,150 @@
+"""The planner and the bat controller bat in the real graph: world_sim, every camera, the
+estimator, the planner and the bat controller as processes, on sim time.
+
+What is asserted is what flows, not how fast (the machine may be loaded): the planner holds,
+then alternates information-gain sinusoids and strikes; every setpoint the controller sends is
+within the joint's limits and stamped on sim time; the arm is where a strike plan asked at its
+strike time; and the object meets the bat during a planned strike.
+
+Strategy A (no impact noise in the world nor in planning) at a reduced real-time factor, so
+that a decision of a second or two of wall time on a loaded machine still arrives before the
+contact it plans for.
+"""
+
+import math
+import time
+
+import pytest
+from planar_batting_msgs.msg import BatPlan, WorldEvent
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.nodes import conversions
+
+try:  # the camera list of main (camera/<name>/segment, one process per camera)
+    from planar_batting_ros.nodes.camera import segment_topic
+except ImportError:  # pragma: no cover - a branch that has not merged it yet
+    pytest.skip("needs the camera list of main (camera/<name>/segment): merge main",
+                allow_module_level=True)
+
+WORLD = WorldConfig()
+CAMERAS = [c.name for c in WORLD.cameras]
+PARTICLES = 504  # 72 pose hypotheses of seven shapes
+SIM_SECONDS = 30.0
+REAL_TIME_FACTOR = 0.3
+STRIKE_WINDOW = 0.3  # [s] a bat impact this close to a strike's time is that strike's
+
+
+def _start_graph(ros_graph):
+    ros_graph.start_executable("estimator", [
+        "--ros-args", "-p", "use_sim_time:=true", "-p", f"particle_count:={PARTICLES}",
+        "-p", "random_seed:=2"])
+    for camera in CAMERAS:
+        ros_graph.start_executable("camera", ["--ros-args", "-r", f"__node:=camera_{camera}",
+                                              "-p", f"camera_name:={camera}"],
+                                   name=f"camera_{camera}")
+    ros_graph.start_executable("planner", [
+        "--ros-args", "-p", "use_sim_time:=true", "-p", "strategy:=A", "-p", "random_seed:=3"])
+    ros_graph.start_executable("bat_controller", ["--ros-args", "-p", "use_sim_time:=true"])
+    ros_graph.wait_for_nodes(["estimator", "planner", "bat_controller"]
+                             + [f"camera_{c}" for c in CAMERAS], timeout=120)
+
+
+@pytest.mark.timeout(600)
+def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
+    node = rclpy_node.node
+    deep = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
+    plans, commands, joints, events = [], [], [], []
+    subscriptions = [node.create_subscription(BatPlan, "planner/bat_plan", plans.append, deep),
+                     node.create_subscription(JointState, "bat/joint_command", commands.append,
+                                              deep)]
+    node.create_subscription(JointState, "joint_states", joints.append, deep)
+    node.create_subscription(WorldEvent, "world/events", events.append, deep)
+    _start_graph(ros_graph)
+    # Every reader must be there before sim time starts (world_sim checks its own topics'
+    # matches itself); ours of the running nodes' topics matched to their publishers.
+    readers = {"estimator/belief": 1, "estimator/particles": 1, "planner/bat_plan": 2,
+               "world/object_state": len(CAMERAS), "joint_states": 3,
+               **{segment_topic(c): 1 for c in CAMERAS}}
+    assert rclpy_node.spin_until(lambda: all(
+        node.count_subscribers(t) >= n for t, n in readers.items()) and all(
+        s.get_publisher_count() >= 1 for s in subscriptions), timeout=120), ros_graph.report()
+    ros_graph.start_executable("world_sim", [
+        "--ros-args", "-p", "random_seed:=4", "-p", "impact_noise:=false",
+        "-p", f"duration:={SIM_SECONDS}", "-p", f"real_time_factor:={REAL_TIME_FACTOR}",
+        "-p", "wait_for_subscribers:="
+              f"[world/object_state={len(CAMERAS)}, joint_states=4, world/events]"])
+
+    def ran_out():
+        return joints and conversions.to_seconds(joints[-1].header.stamp) >= SIM_SECONDS - 0.01
+
+    deadline = time.monotonic() + SIM_SECONDS / REAL_TIME_FACTOR + 240
+    while not ran_out() and time.monotonic() < deadline:
+        rclpy_node.spin_until(lambda: False, timeout=0.1)
+        ros_graph.raise_if_any_died()
+    assert ran_out(), ros_graph.report()
+    rclpy_node.spin_until(lambda: False, timeout=2.0)  # the last plans and commands
+    codes = ros_graph.stop(sigint_timeout=20)
+    assert set(codes.values()) == {0}, (codes, ros_graph.report())
+
+    _assert_plans(plans)
+    _assert_commands(commands)
+    strikes = [conversions.plan_from_message(p) for p in plans
+               if p.mode == BatPlan.MODE_STRIKE]
+    followed = _assert_the_arm_struck(strikes, plans, joints)
+    bat_impacts = [conversions.to_seconds(e.header.stamp) for e in events
+                   if e.kind == WorldEvent.KIND_IMPACT_BAT]
+    met = [s for s in strikes
+           if any(abs(t - s.strike_time) <= STRIKE_WINDOW for t in bat_impacts)]
+    assert met, (f"no bat impact within {STRIKE_WINDOW} s of a planned strike: strikes at "
+                 f"{[round(s.strike_time, 2) for s in strikes]}, bat impacts at "
+                 f"{[round(t, 2) for t in bat_impacts]}\n{ros_graph.report()}")
+    # What happened, for whoever reads the log (pytest -s).
+    print(f"\n{len(plans)} plans ({len(strikes)} strikes), {len(commands)} setpoints, bat "
+          f"impacts at {[round(t, 2) for t in bat_impacts]}, strikes at "
+          f"{[round(s.strike_time, 2) for s in strikes]}, {len(met)} met; arm's angle error at "
+          f"the strikes that stayed in force {[round(e, 4) for e in followed]} rad")
+
+
+def _assert_plans(plans):
+    assert plans, "the planner published nothing"
+    assert plans[0].mode == BatPlan.MODE_HOLD  # no belief yet
+    assert {p.strategy for p in plans} == {"A"}
+    modes = [p.mode for p in plans]
+    assert BatPlan.MODE_SINUSOID in modes and BatPlan.MODE_STRIKE in modes, modes
+    for plan in plans[1:]:
+        assert plan.planning_time > 0.0 and math.isfinite(plan.planning_time)
+
+
+def _assert_commands(commands):
+    limits = WORLD.bat
+    assert commands, "the bat controller sent nothing"
+    stamps = [conversions.to_seconds(c.header.stamp) for c in commands]
+    assert stamps == sorted(stamps) and stamps[-1] <= SIM_SECONDS + 0.5  # sim time
+    # 200 Hz of sim time; a quarter of that is enough to show the timer runs on it.
+    assert len(commands) >= 0.25 * 200 * SIM_SECONDS
+    for command in commands:
+        theta, rate = command.position[0], command.velocity[0]
+        assert limits.angle_min <= theta <= limits.angle_max
+        assert abs(rate) <= limits.velocity_limit
+
+
+def _joint_at(joints, when):
+    return min(joints, key=lambda j: abs(conversions.to_seconds(j.header.stamp) - when))
+
+
+def _assert_the_arm_struck(strikes, plans, joints):
+    """At least one strike plan in force at its strike time (not replaced before it) found the
+    arm at its angle then."""
+    plan_times = sorted(conversions.to_seconds(p.header.stamp) for p in plans)
+    followed = []
+    for strike in strikes:
+        replaced = [t for t in plan_times if strike.stamp < t <= strike.strike_time]
+        if replaced or strike.strike_time > SIM_SECONDS:
+            continue
+        joint = _joint_at(joints, strike.strike_time)
+        followed.append(abs(joint.position[0] - strike.strike_angle))
+    assert followed, "no strike plan stayed in force until its strike time"
+    assert min(followed) <= 0.02, followed
+    return followed
