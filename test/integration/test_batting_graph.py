@@ -4,11 +4,14 @@ estimator, the planner and the bat controller as processes, on sim time.
 What is asserted is what flows, not how fast (the machine may be loaded): the planner holds,
 then alternates information-gain sinusoids and strikes; every setpoint the controller sends is
 within the joint's limits and stamped on sim time; the arm is where a strike plan asked at its
-strike time; and the object meets the bat during a planned strike.
+strike time, for every strike that could still be reached when it arrived (a decision of
+seconds on a loaded machine can arrive too late for its own contact: the controller then
+strikes the nearest reachable state); and the object meets the bat during a planned strike.
 
-Strategy A (no impact noise in the world nor in planning) at a reduced real-time factor, so
-that a decision of a second or two of wall time on a loaded machine still arrives before the
-contact it plans for.
+Strategy A (no impact noise in the world nor in planning) at a reduced real-time factor, with
+a shorter look-ahead and no re-planning just before the contact (the decision most likely to
+come too late), so that a decision of a second or two of wall time on a loaded machine still
+arrives before the contact it plans for.
 """
 
 import math
@@ -21,6 +24,7 @@ from sensor_msgs.msg import JointState
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
+from planar_batting_ros.planning import strike
 
 try:  # the camera list of main (camera/<name>/segment, one process per camera)
     from planar_batting_ros.nodes.camera import segment_topic
@@ -32,8 +36,9 @@ WORLD = WorldConfig()
 CAMERAS = [c.name for c in WORLD.cameras]
 PARTICLES = 504  # 72 pose hypotheses of seven shapes
 SIM_SECONDS = 30.0
-REAL_TIME_FACTOR = 0.3
+REAL_TIME_FACTOR = 0.25
 STRIKE_WINDOW = 0.3  # [s] a bat impact this close to a strike's time is that strike's
+ARRIVAL_SLACK = 0.05  # [s] the controller may take a plan this much later than this test
 
 
 def _start_graph(ros_graph):
@@ -45,7 +50,8 @@ def _start_graph(ros_graph):
                                               "-p", f"camera_name:={camera}"],
                                    name=f"camera_{camera}")
     ros_graph.start_executable("planner", [
-        "--ros-args", "-p", "use_sim_time:=true", "-p", "strategy:=A", "-p", "random_seed:=3"])
+        "--ros-args", "-p", "use_sim_time:=true", "-p", "strategy:=A", "-p", "random_seed:=3",
+        "-p", "lookahead:=1.5", "-p", "replan_lead:=0.0"])
     ros_graph.start_executable("bat_controller", ["--ros-args", "-p", "use_sim_time:=true"])
     ros_graph.wait_for_nodes(["estimator", "planner", "bat_controller"]
                              + [f"camera_{c}" for c in CAMERAS], timeout=120)
@@ -56,7 +62,13 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
     node = rclpy_node.node
     deep = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
     plans, commands, joints, events = [], [], [], []
-    subscriptions = [node.create_subscription(BatPlan, "planner/bat_plan", plans.append, deep),
+    arrivals = []  # sim time (the newest joint state's) at which each plan arrived here
+
+    def on_plan(msg):
+        plans.append(msg)
+        arrivals.append(conversions.to_seconds(joints[-1].header.stamp) if joints else 0.0)
+
+    subscriptions = [node.create_subscription(BatPlan, "planner/bat_plan", on_plan, deep),
                      node.create_subscription(JointState, "bat/joint_command", commands.append,
                                               deep)]
     node.create_subscription(JointState, "joint_states", joints.append, deep)
@@ -92,7 +104,7 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
     _assert_commands(commands)
     strikes = [conversions.plan_from_message(p) for p in plans
                if p.mode == BatPlan.MODE_STRIKE]
-    followed = _assert_the_arm_struck(strikes, plans, joints)
+    followed = _assert_the_arm_struck(plans, arrivals, joints, ros_graph)
     bat_impacts = [conversions.to_seconds(e.header.stamp) for e in events
                    if e.kind == WorldEvent.KIND_IMPACT_BAT]
     met = [s for s in strikes
@@ -104,7 +116,7 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
     print(f"\n{len(plans)} plans ({len(strikes)} strikes), {len(commands)} setpoints, bat "
           f"impacts at {[round(t, 2) for t in bat_impacts]}, strikes at "
           f"{[round(s.strike_time, 2) for s in strikes]}, {len(met)} met; arm's angle error at "
-          f"the strikes that stayed in force {[round(e, 4) for e in followed]} rad")
+          f"the strikes in force and reachable on arrival {[round(e, 4) for e in followed]} rad")
 
 
 def _assert_plans(plans):
@@ -134,17 +146,27 @@ def _joint_at(joints, when):
     return min(joints, key=lambda j: abs(conversions.to_seconds(j.header.stamp) - when))
 
 
-def _assert_the_arm_struck(strikes, plans, joints):
-    """At least one strike plan in force at its strike time (not replaced before it) found the
-    arm at its angle then."""
+def _assert_the_arm_struck(plans, arrivals, joints, ros_graph):
+    """Every strike plan in force at its strike time (not replaced before it) that the arm
+    could still reach when it arrived found the arm at its angle then; returns the errors."""
     plan_times = sorted(conversions.to_seconds(p.header.stamp) for p in plans)
+    limits = strike.planning_limits(WORLD.bat)
     followed = []
-    for strike in strikes:
-        replaced = [t for t in plan_times if strike.stamp < t <= strike.strike_time]
-        if replaced or strike.strike_time > SIM_SECONDS:
+    for msg, arrival in zip(plans, arrivals):
+        if msg.mode != BatPlan.MODE_STRIKE:
             continue
-        joint = _joint_at(joints, strike.strike_time)
-        followed.append(abs(joint.position[0] - strike.strike_angle))
-    assert followed, "no strike plan stayed in force until its strike time"
-    assert min(followed) <= 0.02, followed
+        plan = conversions.plan_from_message(msg)
+        replaced = [t for t in plan_times if plan.stamp < t <= plan.strike_time]
+        if replaced or plan.strike_time > SIM_SECONDS:
+            continue
+        taken = _joint_at(joints, arrival + ARRIVAL_SLACK)
+        start = conversions.to_seconds(taken.header.stamp)
+        if not strike.is_feasible(limits, start, taken.position[0], taken.velocity[0],
+                                  plan.strike_time, plan.strike_angle, plan.strike_rate):
+            continue
+        joint = _joint_at(joints, plan.strike_time)
+        followed.append(abs(joint.position[0] - plan.strike_angle))
+    assert followed, f"no strike in force at its time could be reached when it arrived\n" \
+                     f"{ros_graph.report()}"
+    assert all(error <= 0.02 for error in followed), (followed, ros_graph.report())
     return followed
