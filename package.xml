@@ -20,6 +20,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rmw_implementation</exec_depend>
   <exec_depend>planar_batting_msgs</exec_depend>
   <!-- launch/planar_batting.launch.py (a real ROS install; not on PyPI, never installed here) -->

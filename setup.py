@@ -36,6 +36,8 @@ CONSOLE_SCRIPTS = [
     'estimator = planar_batting_ros.nodes.estimator:main',
     'recorder = planar_batting_ros.nodes.recorder:main',
     'replay = planar_batting_ros.nodes.replay:main',
+    'planner = planar_batting_ros.nodes.planner:main',
+    'bat_controller = planar_batting_ros.nodes.bat_controller:main',
     'planar-batting = planar_batting_ros.cli:main',
 ]
 

@@ -23,6 +23,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("planar_batting_ros.run", "the whole graph: one trial, recorded (make run)"),
     "replay": ("planar_batting_ros.replay_command", "republish a recorded bag into the graph"),
     "report": ("planar_batting_ros.report_command", "plots and a summary of a recorded run"),
+    "experiment": ("planar_batting_ros.experiments.batting",
+                   "Table I: strategies x trials, headless, in parallel"),
 }
 
 
