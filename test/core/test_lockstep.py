@@ -19,7 +19,9 @@ def test_without_a_filter_the_world_and_the_camera_draw_the_same():
     for a, b in zip(filtered.frames, bare.frames):
         assert a.time == b.time and (a.truth is None) == (b.truth is None)
         assert a.truth is None or np.array_equal(a.truth, b.truth)
-        assert a.reading == b.reading or not (a.reading.visible or b.reading.visible)
+        assert len(a.readings) == len(b.readings) == len(world.cameras)
+        for ra, rb in zip(a.readings, b.readings):
+            assert ra == rb or not (ra.visible or rb.visible)
     assert filtered.events == bare.events
 
 
