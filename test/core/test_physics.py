@@ -507,3 +507,114 @@ def test_a_pair_without_contact_reports_its_gap_at_the_steps_end():
     close = gap < CLEAR_GAP
     assert close.sum() > 20
     np.testing.assert_allclose(end[close], gap[close], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_jammed_two_contact_impulse_leaves_no_approach_and_never_pulls(seed):
+    """The plastic two-contact impulse solves its LCP: afterwards neither contact approaches,
+    neither impulse pulls (each along its normal, >= 0), and a contact that still separates
+    took no impulse. The velocities after are computed here from the impulses, independently
+    of the Delassus matrix the solver builds."""
+    rng = np.random.default_rng(seed)
+    n = 20000
+    shape = rng.integers(0, len(SHAPES), n)
+    mass, inertia = SHAPES.mass[shape], SHAPES.inertia[shape]
+    velocity = rng.normal(0.0, 1.0, (n, 2))
+    spin = rng.normal(0.0, 2.0, n)
+    normals, offsets = [], []
+    for _ in range(2):
+        angle = rng.uniform(-np.pi, np.pi, n)
+        normals.append(np.stack([np.cos(angle), np.sin(angle)], axis=1))
+        offsets.append(rng.uniform(0.2, 0.75, n)[:, None] * -normals[-1]
+                       + rng.normal(0.0, 0.2, (n, 2)))
+
+    def normal_velocities(v, w):
+        return [np.einsum("ij,ij->i", nk, v + w[:, None] * np.stack([-rk[:, 1], rk[:, 0]], 1))
+                for nk, rk in zip(normals, offsets)]
+
+    before = normal_velocities(velocity, spin)
+    impulses = physics._two_contact_impulses(*before, *normals, *offsets, mass, inertia)
+    after_v, after_w = velocity.copy(), spin.copy()
+    for impulse, offset in zip(impulses, offsets):
+        after_v += impulse / mass[:, None]
+        after_w += (offset[:, 0] * impulse[:, 1] - offset[:, 1] * impulse[:, 0]) / inertia
+    after = normal_velocities(after_v, after_w)
+    scale = 1e-9 * (1.0 + np.abs(before[0]) + np.abs(before[1]))
+    assert min(np.mean(b < 0) for b in before) > 0.3  # most cases approach at a contact
+    for impulse, normal, w in zip(impulses, normals, after):
+        size = np.einsum("ij,ij->i", impulse, normal)
+        assert np.allclose(impulse, size[:, None] * normal, rtol=0, atol=1e-15)
+        assert size.min() >= 0.0, "an impulse pulls"
+        assert np.all(w >= -scale), f"a contact still approaches at {w.min():.3g} m/s"
+        assert np.all(size * w <= scale * np.abs(size) + 1e-18), (
+            "an impulse at a contact that separates afterwards")
+
+
+def _single_impact_distances(before, after, impact_time, duration, times, target):
+    """Distances (B, M) to ``target`` of B bodies' centres of mass at ``times`` (B, M) [s] in a
+    step that held one impact each at ``impact_time`` (B,): flight from the state before up to
+    the impact, and flight back from the state after it since."""
+    g = np.asarray(WORLD.gravity)
+
+    def flight(state, s):
+        return (state.position[:, None, :] + state.velocity[:, None, :] * s[..., None]
+                + 0.5 * g * s[..., None] ** 2)
+
+    path = np.where((times <= impact_time[:, None])[..., None], flight(before, times),
+                    flight(after, times - duration))
+    return np.linalg.norm(path - target, axis=2)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_closest_approach_of_a_body_in_contact_is_that_of_its_bounced_path(seed):
+    """Bodies of every shape thrown at the walls and at the swinging bat: for each body with
+    one impact in the step, the closest approach to the target the step reports equals a dense
+    sampling of its path (flight to the impact, then the flight that leaves it), not of the
+    flight it would have flown through the feature."""
+    rng = np.random.default_rng(seed)
+    sim = simulator(impulse_noise_stddev=0.0)
+    T, n = 0.1, 300
+    shape = rng.integers(0, len(SHAPES), n)
+    radius = SHAPES.radius[shape]
+    # Left wall, right wall, ceiling and the bat, each approached at 1-3 m/s from 0-10 cm off.
+    kind = rng.integers(0, 4, n)
+    gap = rng.uniform(0.0, 0.1, n) + radius
+    speed = rng.uniform(1.0, 3.0, n)
+    along = rng.uniform(1.0, 6.0, n)
+    theta = 0.3
+    bat_normal = np.array([-math.sin(theta), math.cos(theta)])
+    x = np.select([kind == 0, kind == 1, kind == 2], [LEFT + gap, RIGHT - gap, along + 1.0],
+                  along * math.cos(theta) + gap * bat_normal[0])
+    y = np.select([kind == 0, kind == 1, kind == 2], [along + 1.0, along + 1.0, CEILING - gap],
+                  along * math.sin(theta) + gap * bat_normal[1])
+    vx = np.select([kind == 0, kind == 1, kind == 2], [-speed, speed, 0.0],
+                   -speed * bat_normal[0]) + rng.normal(0, 0.3, n)
+    vy = np.select([kind == 0, kind == 1, kind == 2], [0.0, 0.0, speed],
+                   -speed * bat_normal[1]) + rng.normal(0, 0.3, n)
+    state = BodyState.from_arrays(x, y, rng.uniform(-np.pi, np.pi, n), vx, vy,
+                                  rng.normal(0, 1, n), shape)
+    keep = ~sim.overlapping(state, theta)
+    state = state.take(keep)
+    before = state.copy()
+    # The target: the point each impact throws its body towards, a different one per run.
+    target = np.array([[0.6, 4.0], [7.8, 4.0], [4.0, 7.2], [3.0, 2.5]])[seed % 4]
+    bat = BatMotion(theta, 1.0, theta + T, 1.0, T)  # swinging up into its bodies
+    result = sim.step(state, bat, None, noise_stddev=0.0, target=target)
+    counts = np.bincount(result.impacts.body, minlength=len(state))
+    single = np.flatnonzero(counts == 1)
+    assert len(single) > 0.5 * len(state)
+    order = np.argsort(result.impacts.body)
+    hit = result.impacts.time[order][np.searchsorted(result.impacts.body[order], single)]
+    ends = before.take(single), state.take(single)
+    coarse_times = np.linspace(0.0, T, 2001)[None, :] * np.ones((len(single), 1))
+    coarse_times = np.concatenate([coarse_times, hit[:, None]], axis=1)
+    coarse = _single_impact_distances(*ends, hit, T, coarse_times, target)
+    best = coarse_times[np.arange(len(single)), coarse.argmin(axis=1)]
+    # Then finely around the best coarse sample (two coarse spacings either side).
+    fine_times = np.clip(best[:, None] + np.linspace(-1, 1, 2001)[None, :] * T / 1000, 0, T)
+    sampled = np.minimum(coarse.min(axis=1),
+                         _single_impact_distances(*ends, hit, T, fine_times, target).min(axis=1))
+    error = result.closest_distance[single] - sampled
+    assert error.max() <= 1e-9 and error.min() > -1e-6, (
+        f"{np.sum(np.abs(error) > 1e-6)} of {len(single)} bodies that hit something report a "
+        f"closest approach off their bounced path's, by {error.min():.3g} to {error.max():.3g} m")

@@ -1,6 +1,5 @@
 """The plant: serves, drains, the referee's goal passes, common random numbers, the joint."""
 
-import math
 
 import numpy as np
 import pytest
@@ -16,15 +15,44 @@ WORLD = WorldConfig()
 SIMULATOR = Simulator(WORLD, ShapeCatalog())
 
 
-def test_serves_are_clear_and_inside_the_serve_box():
-    rng = np.random.default_rng(0)
-    for angle in (-math.pi / 6, 0.0, math.pi / 6):
-        state = sample_serve(SIMULATOR, WORLD.serve, 3000, angle, rng)
-        assert SIMULATOR.gaps(state, angle).min() >= 0.0
-        x, y = state.position.T
-        assert x.min() >= 1.0 and x.max() <= 7.0 and y.min() >= 3.0 and y.max() <= 7.0
-        assert np.abs(state.velocity).max() <= 0.5 and np.abs(state.angular_velocity).max() <= 1
-        assert set(np.unique(state.shape)) == set(range(7))
+@pytest.mark.parametrize("seed", range(4))
+def test_serves_are_clear_and_fill_the_serve_box(seed):
+    """Every serve lies in the configured box (position, velocity, spin), clear of the walls and
+    the bat at any of its angles, and the draws reach every side of the box: it is the serve
+    distribution of DESIGN §3, not one of its boxes drawn in place of another."""
+    rng = np.random.default_rng(seed)
+    serve = WORLD.serve
+    angle = rng.uniform(WORLD.bat.angle_min, WORLD.bat.angle_max)
+    state = sample_serve(SIMULATOR, serve, 3000, angle, rng)
+    assert SIMULATOR.gaps(state, angle).min() >= 0.0
+    for name, values, (low, high) in zip("xy", state.position.T, (serve.x_range, serve.y_range)):
+        drawn = f"serve {name} drawn in [{values.min():.3f}, {values.max():.3f}]"
+        assert low <= values.min() and values.max() <= high, f"{drawn}, outside [{low}, {high}]"
+        margin = 0.05 * (high - low)
+        assert values.min() < low + margin and values.max() > high - margin, (
+            f"{drawn}, not filling [{low}, {high}]")
+    for values, bound in ((state.velocity, serve.speed_range),
+                          (state.angular_velocity, serve.spin_range)):
+        assert np.abs(values).max() <= bound and np.abs(values).max() > 0.95 * bound
+    assert set(np.unique(state.shape)) == set(range(7))
+
+
+def test_the_rigs_serves_lie_in_the_serve_box_for_every_seed():
+    serve = WORLD.serve
+    first = []
+    for seed in range(40):
+        rig = SimulatedRig(WORLD, seed=seed)
+        rig.step(0.0)
+        first.append(rig.object.as_matrix()[0])
+    x, y, _, vx, vy, omega, _ = np.array(first).T
+    assert np.all((serve.x_range[0] <= x) & (x <= serve.x_range[1]))
+    assert np.all((serve.y_range[0] <= y) & (y <= serve.y_range[1]))
+    assert np.abs(np.concatenate([vx, vy])).max() <= serve.speed_range
+    assert np.abs(omega).max() <= serve.spin_range
+    # Forty serves spread over the box, not bunched in a part of it.
+    for values, (low, high) in ((x, serve.x_range), (y, serve.y_range)):
+        assert values.min() < low + 0.25 * (high - low) and values.max() > high - 0.25 * (
+            high - low)
 
 
 def test_free_space_prior_covers_the_table_clear_of_everything():
