@@ -22,6 +22,7 @@ from planar_batting_ros.core.estimator import (
 )
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.rig import IMPACT_BAT, SimulatedRig
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.experiments.lockstep import sinusoid
@@ -101,10 +102,12 @@ def expected_posterior(pf, prior_particles, prior_log_weights, start, stamp, tra
 
 
 def assert_belief_is_that_of(belief, moved, w):
-    assert np.allclose(belief.best.position[0], moved.position[np.argmax(w)], atol=1e-6)
     assert belief.shape_probability.sum() == pytest.approx(1.0)
-    assert np.allclose(belief.shape_probability,
-                       np.bincount(moved.shape, weights=w, minlength=len(SHAPES)), atol=1e-6)
+    expected = np.bincount(moved.shape, weights=w, minlength=len(SHAPES))
+    assert np.allclose(belief.shape_probability, expected, atol=1e-6), (
+        f"shape posterior {belief.shape_probability.round(4)}, prior x likelihood gives "
+        f"{expected.round(4)}")
+    assert np.allclose(belief.best.position[0], moved.position[np.argmax(w)], atol=1e-6)
     assert belief.effective_sample_size == pytest.approx(1.0 / np.sum(w * w), rel=1e-6)
     mean = w @ moved.position
     assert np.allclose(belief.mean[:2], mean, atol=1e-9)
@@ -377,3 +380,48 @@ def test_the_filter_step_benchmark_runs_at_tiny_size():
     figures = filter_step.measure(count=20, warmup=0.2, repeats=1, loop_subset=4)
     assert figures["count"] == 20 and figures["rate"] > 0 and figures["loop_rate"] > 0
     assert 0 < figures["run_p50_s"] <= figures["run_p95_s"] <= figures["run_max_s"]
+
+
+def fast_swing():
+    """An open-loop swing over 80 % of the bat's range at 80 % of its rate limit (inside its
+    acceleration limit: the joint follows it exactly)."""
+    bat = WORLD.bat
+    amplitude = 0.8 * bat.angle_max
+    frequency = 0.8 * bat.velocity_limit / amplitude
+    assert amplitude * frequency ** 2 < bat.acceleration_limit
+    return sinusoid(amplitude, frequency)
+
+
+@pytest.mark.parametrize("seed", [0, 3, 5])
+def test_hypotheses_at_the_truth_follow_it_through_the_swinging_bats_impacts(seed):
+    """The prediction moves the bat as its joint states say it moved: a hypothesis started on
+    the true state (impact noise off in the world and the filter) stays on the world's object
+    through bat impacts with the bat swinging fast, up to what the joint's sampling allows. A
+    bat seen late, or mirrored, sends it elsewhere at the first impact."""
+    rig = SimulatedRig(WORLD, seed=seed, impact_noise=False)
+    config = EstimatorConfig(particle_count=len(SHAPES), process_noise_stddev=0.0)
+    pf = ParticleFilter(config, WORLD, rig.simulator, np.random.default_rng(seed))
+    command, track = fast_swing(), JointTrack()
+    per_frame = round(1.0 / (WORLD.cameras[0].rate * rig.physics_period))
+    impacts, worst, k = [], 0.0, 0
+    while rig.time < 8.0 and (not impacts or rig.time < impacts[0] + 0.5):
+        events = rig.step(*command(rig.time))
+        impacts += [e.time for e in events if e.kind == IMPACT_BAT]
+        track.add(rig.time, rig.joint.theta, rig.joint.rate)
+        k += 1
+        if k % per_frame or not rig.in_play:
+            continue
+        truth = rig.object.as_matrix()[0]
+        if pf.particles is None:
+            pf.initialize(rig.time, rig.joint.theta)
+            pf.particles = BodyState.from_matrix(np.tile(truth, (len(SHAPES), 1)))
+            pf.particles.shape[:] = np.arange(len(SHAPES))
+            continue
+        pf.update([None] * len(WORLD.cameras), rig.time, track)
+        mine = pf.particles.as_matrix()[int(truth[6])]
+        worst = max(worst, float(np.hypot(*(mine[:2] - truth[:2]))))
+    assert impacts, "no bat impact to test"
+    rates = [abs(track.state_at(t)[1]) for t in impacts]
+    assert max(rates) > 0.3 * WORLD.bat.velocity_limit, "the bat hardly moved at its impacts"
+    assert worst < 1e-3, (f"a hypothesis on the truth strayed {worst:.4f} m from it within "
+                          f"0.5 s of a bat impact at {impacts[0]:.2f} s")
