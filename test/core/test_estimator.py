@@ -23,6 +23,7 @@ from planar_batting_ros.core.estimator import (
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.rig import IMPACT_BAT, SimulatedRig
+from planar_batting_ros.core.roughening import weighted_state_covariance
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.experiments.lockstep import sinusoid
@@ -425,3 +426,44 @@ def test_hypotheses_at_the_truth_follow_it_through_the_swinging_bats_impacts(see
     assert max(rates) > 0.3 * WORLD.bat.velocity_limit, "the bat hardly moved at its impacts"
     assert worst < 1e-3, (f"a hypothesis on the truth strayed {worst:.4f} m from it within "
                           f"0.5 s of a bat impact at {impacts[0]:.2f} s")
+
+
+def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
+    """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
+    set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's
+    rule in six dimensions). Measured on equally likely hypotheses with correlated poses:
+    drained (so they only fly) where the side camera cannot see them and the overhead one sees
+    them all, so that "not visible" from both weighs them alike; the first frame's seeding
+    resamples them (and adds one fresh hypothesis on the table, left out here)."""
+    g, s = 5000, len(SHAPES)
+    pf = make_filter(particle_count=g * s, initial_injection=1.0 / g, seed=9)
+    rng = np.random.default_rng(10)
+    spread = np.array([1.0, 1.0, 0.3, 1.5, 1.5, 3.0])
+    mixing = rng.normal(size=(6, 6))
+    covariance = mixing @ mixing.T + 3 * np.eye(6)
+    correlation = covariance / np.sqrt(np.outer(np.diag(covariance), np.diag(covariance)))
+    poses = rng.multivariate_normal([4.0, -30.0, 0.0, 0.0, 0.0, 0.0],
+                                    correlation * np.outer(spread, spread), g)
+    pf.initialize(0.0, 0.0)
+    pf.particles = BodyState.from_arrays(*np.repeat(poses, s, axis=0).T, np.tile(np.arange(s), g))
+    pf.log_weights = np.full(g * s, -math.log(g * s))
+    track = swinging_bat()
+    moved = pf.particles.copy()
+    Simulator(WORLD, SHAPES).step_through(moved, track, 0.0, 0.02, 0.02, None, 0.0)
+    before = weighted_state_covariance(moved, np.full(g * s, 1.0 / (g * s)))
+    belief = pf.update([CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras), 0.02,
+                       track)
+    assert belief.resampled and belief.effective_sample_size > 0.999 * g * s
+    kept = pf.particles.take(pf.particles.position[:, 1] < WORLD.drain_height)
+    assert len(kept) == (g - 1) * s
+    after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
+    jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
+    # In the set's own coordinates the jitter's covariance is h^2 times the identity.
+    whiten = np.linalg.inv(np.linalg.cholesky(before))
+    relative = whiten @ jitter @ whiten.T
+    h = pf.config.roughening * g ** (-1.0 / 10.0)
+    measured = float(np.sqrt(np.mean(np.diag(relative))))
+    assert abs(measured / h - 1.0) < 0.15, (
+        f"roughening bandwidth {measured:.4f} per unit of the set's spread, Silverman's rule "
+        f"gives {h:.4f} for {g} hypotheses")
+    assert np.abs(relative - h * h * np.eye(6)).max() < 0.5 * h * h, relative.round(4)
