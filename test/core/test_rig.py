@@ -45,8 +45,10 @@ def test_the_rigs_serves_lie_in_the_serve_box_for_every_seed():
         rig.step(0.0)
         first.append(rig.object.as_matrix()[0])
     x, y, _, vx, vy, omega, _ = np.array(first).T
-    assert np.all((serve.x_range[0] <= x) & (x <= serve.x_range[1]))
-    assert np.all((serve.y_range[0] <= y) & (y <= serve.y_range[1]))
+    for name, values, (low, high) in (("x", x, serve.x_range), ("y", y, serve.y_range)):
+        assert np.all((low <= values) & (values <= high)), (
+            f"first serves' {name} in [{values.min():.3f}, {values.max():.3f}], outside "
+            f"[{low}, {high}]")
     assert np.abs(np.concatenate([vx, vy])).max() <= serve.speed_range
     assert np.abs(omega).max() <= serve.spin_range
     # Forty serves spread over the box, not bunched in a part of it.
