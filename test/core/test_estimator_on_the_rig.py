@@ -6,9 +6,10 @@ run's figures.
 
 Four runs of 6.5 s at N = 700 (100 hypotheses): the first serve flies and meets the bat
 (three of them within 3 s), is taken off the table at 3 s and a new object is served 2 s
-later.
+later. Two more runs kidnap the object in flight (another served elsewhere at once).
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -123,3 +124,25 @@ def test_a_reserved_object_is_found_again_without_the_filter_being_told(tables):
     pooled = np.concatenate(pooled)
     assert np.median(pooled) <= RESOLUTION, (
         f"median error 1-1.5 s after a re-serve {np.median(pooled):.4f} m, over all runs")
+
+
+def test_an_object_kidnapped_in_flight_is_found_again():
+    """The object is taken off the table and, at once, another is served elsewhere (a serve
+    delay of 0): the set no longer explains the readings, and 1-1.5 s later the filter holds
+    the new object within a few readings' resolution."""
+    world = dataclasses.replace(WORLD, serve=dataclasses.replace(WORLD.serve,
+                                                                 delay_after_drain=0.0))
+    kidnap = 2.0
+    for seed in (5, 6):
+        run = run_lockstep(world, EstimatorConfig(particle_count=PARTICLES), kidnap + 1.5, seed,
+                           kidnap_times=(kidnap,))
+        serves = [e for e in run.events if e.kind == SERVE]
+        assert len(serves) == 2 and serves[1].time - kidnap < 0.01
+        last = [f.truth for f in run.frames if f.time < kidnap and f.truth is not None][-1]
+        jump = math.hypot(serves[1].x - last[0], serves[1].y - last[1])
+        table = frame_table(run)
+        window = table[(table[:, 5] == 1) & (table[:, 1] >= 1.0), 2]
+        assert len(window) >= 20
+        assert np.median(window) <= 4 * RESOLUTION, (
+            f"seed {seed}: 1-1.5 s after the object jumped {jump:.2f} m the median error is "
+            f"{np.median(window):.3f} m: it was not found again")
