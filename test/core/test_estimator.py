@@ -1,4 +1,6 @@
-"""The particle filter: summaries, bad data, and its behaviour on the rig's serves."""
+"""The particle filter: the posterior the long way, the first prior, prediction through a swinging
+bat's impacts, roughening's bandwidth, summaries, bad data and fresh hypotheses (its accuracy on
+the rig is test_estimator_on_the_rig.py)."""
 
 import dataclasses
 import math
