@@ -374,9 +374,6 @@ def test_a_reading_impossible_for_every_particle_is_rejected_without_a_floor():
     assert np.all(np.isfinite(pf.log_weights))
 
 
-@pytest.mark.xfail(strict=True, raises=AttributeError,
-                   reason="bench/filter_step.py still reads Frame.reading and world.camera "
-                          "(the one-camera API); drop this mark once it takes the readings list")
 def test_the_filter_step_benchmark_runs_at_tiny_size():
     from planar_batting_ros.bench import filter_step
 

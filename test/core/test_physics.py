@@ -179,8 +179,9 @@ def test_no_tunnelling_or_penetration_over_long_random_runs(step, omega, fast, s
 
 def _drop_on_level_bat(sim, shape, rng):
     n = len(shape)
-    state = BodyState.from_arrays(rng.uniform(2, 6, n), 2.0, rng.uniform(0, 2 * np.pi, n), 0.0,
-                                  0.0, 0.0, shape)
+    # Along the bat, a body's width clear of its tip (off it they would roll off and drain).
+    state = BodyState.from_arrays(rng.uniform(2, WORLD.bat.length - 1.0, n), 2.0,
+                                  rng.uniform(0, 2 * np.pi, n), 0.0, 0.0, 0.0, shape)
     # 1 cm above the bat: a level one, since on a slope round bodies roll into the corner by the
     # joint.
     state.position[:, 1] += 0.01 - sim.gaps(state, 0.0)[:, sim.bat_feature]
@@ -204,8 +205,11 @@ def test_bodies_on_the_held_bat_settle_without_sinking():
         sim.step(state, BatMotion.hold(0.0, 0.02), noise_stddev=0.0)
         gaps = sim.gaps(state, 0.0)[:, sim.bat_feature]
         assert gaps.min() >= -GAP_TOLERANCE  # never sinks
-    # 16 s later nearly all bodies touch the bat (a rocking flat-sided body may hop a little).
-    assert np.mean(gaps <= 1e-6) >= 0.9 and gaps.max() < 0.05
+    # 16 s later nearly all bodies touch the bat (a rocking flat-sided body may hop a little,
+    # and one that rocks its way along to the tip rolls off it and drains).
+    live = sim.in_play(state)
+    assert live.mean() >= 0.9
+    assert np.mean(gaps[live] <= 1e-6) >= 0.9 and gaps[live].max() < 0.05
     # Disks come to rest. The other shapes rock on their curved sides like rigid pendulums
     # (that motion is almost lossless); they must not have gained energy.
     disks = shape == 0
@@ -266,7 +270,8 @@ def test_closest_approach_matches_dense_sampling(seed):
 
 
 def test_a_body_jammed_between_the_tip_and_the_right_wall_is_squeezed_out_cleanly():
-    sim = simulator()
+    # The default bat (6.5) stops 2 m short of the right wall; a world file may make it reach.
+    sim = simulator(bat=dataclasses.replace(WORLD.bat, length=8.0))
     T = 0.02
     rng = np.random.default_rng(11)
     results = []
@@ -275,7 +280,7 @@ def test_a_body_jammed_between_the_tip_and_the_right_wall_is_squeezed_out_cleanl
         # wall just above the tip, then the bat swings up at full speed and squeezes it.
         theta = -0.3
         width = SHAPES.min_width[shape]
-        state = BodyState.from_arrays(RIGHT - width / 2, 8 * np.sin(theta) + 0.6,
+        state = BodyState.from_arrays(RIGHT - width / 2, 8.0 * np.sin(theta) + 0.6,
                                       rng.uniform(0, 2 * np.pi), 0.0, -0.5, 0.0, shape)
         gaps = sim.gaps(state, theta)[0]
         state.position[0] += [gaps[2] - 0.01, max(0.02 - gaps[3], 0.0)]  # 1 cm off the wall
