@@ -472,6 +472,12 @@ class ParticleFilter:
                 return hypotheses
             rows = (redo[:, None] * s + np.arange(s)).ravel()
             hypotheses.put(rows, self._with_every_shape(draw_poses(len(redo))))
+        if draw_poses != self._uniform_poses:
+            # Readings that put the object inside the bat or a wall (a bat measured off, the
+            # segments of another run): the rest from the uniform prior, not a dead node.
+            rows = (redo[:, None] * s + np.arange(s)).ravel()
+            hypotheses.put(rows, self._draw_hypotheses(len(redo), bat_angle, self._uniform_poses))
+            return hypotheses
         raise PlanarBattingError("could not place pose hypotheses clear of the walls and bat")
 
     def _with_every_shape(self, poses: BodyState) -> BodyState:
@@ -601,12 +607,12 @@ def _centre(reading: CameraReading) -> float:
 def on_ray(camera: CameraConfig, u: np.ndarray, spread: float, box,
            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Points uniform in depth along the rays ``u`` of ``camera`` over the table (``box``: x_low,
-    x_high, y_low, y_high), re-drawing a ray whose stretch on the table is empty (its bearing
-    about its mean with ``spread``) for at most ON_TABLE_ROUNDS rounds. A ray's depth range on
-    the table is found in closed form (the slab method), so a bearing is weighted by the
-    length of its stretch there. (The uniform prior over the table's area would also weight
-    each point by its depth; these draws only propose, and the readings that follow weigh
-    them.) Returns (x, y), (count,) each [m]."""
+    x_high, y_low, y_high). A ray whose stretch on the table is empty has its bearing drawn
+    again (about the rays' mean, with ``spread``) for at most ON_TABLE_ROUNDS rounds; a ray's
+    depth range on the table is found in closed form (the slab method). The bearings keep the
+    readings' distribution (they are not weighted by their stretch's length, as the uniform prior
+    over the table's area would weight them, nor by depth): these draws only propose, and the
+    readings that follow weigh them. Returns (x, y), (count,) each [m]."""
     u = np.array(u, dtype=float)
     mean = float(np.mean(u)) if len(u) else 0.0
     depth = np.full(len(u), np.nan)
