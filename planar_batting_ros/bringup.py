@@ -196,10 +196,10 @@ def wait_for_subscribers(nodes, cameras: list[str], observers: int = 0) -> list[
     """world_sim's ``wait_for_subscribers`` entries for a graph of ``nodes`` (kinds).
 
     Counts are the subscriptions each node is known to make (DESIGN §4), so sim time starts
-    once all of them exist; ``observers`` extra processes subscribe ``world/object_state``,
-    ``world/events`` and ``estimator/belief`` (the bring-up's own). The recorder subscribes
-    every topic that has a publisher. A count too high would hold sim time until world_sim's
-    ``wait_timeout``: only certain subscriptions are counted.
+    once all of them exist; ``observers`` extra processes (the bring-up's own) subscribe
+    ``world/object_state``, ``world/events``, ``estimator/belief`` and ``planner/bat_plan``.
+    The recorder subscribes every topic that has a publisher. A count too high would hold sim
+    time until world_sim's ``wait_timeout``: only certain subscriptions are counted.
     """
     nodes = set(nodes)
     recorder = int("recorder" in nodes)
@@ -217,7 +217,7 @@ def wait_for_subscribers(nodes, cameras: list[str], observers: int = 0) -> list[
             wanted[f"camera/{name}/segment"] = 1 + recorder
         wanted["estimator/belief"] = ("planner" in nodes) + observers + recorder
     if "planner" in nodes:
-        wanted["planner/bat_plan"] = ("bat_controller" in nodes) + recorder
+        wanted["planner/bat_plan"] = ("bat_controller" in nodes) + observers + recorder
     return [f"{topic}={count}" for topic, count in wanted.items() if count > 0]
 
 

@@ -43,7 +43,8 @@ from planar_batting_ros.trial_summary import NANOSECONDS, TrialTally, summary_li
 
 PROGRESS_PERIOD = 0.5  # [s of wall time] between progress lines on a terminal
 PROGRESS_SIM_STEP = 10.0  # [s of sim time] between progress lines in a log (not a terminal)
-DRAIN_WAIT = 3.0  # [s of wall time] at most, for the last beliefs after the trial's end
+DRAIN_WAIT = 10.0  # [s of wall time] at most, for the last beliefs after the trial's end
+DRAIN_QUIET = 1.0  # [s of wall time] without a belief after which the estimator is done
 TAIL_LINES = 15  # a dead process's last lines shown
 
 
@@ -132,13 +133,17 @@ class TrialObserver:
 
     def __init__(self, domain_id: int, namespace: str, tally: TrialTally):
         import rclpy
-        from planar_batting_msgs.msg import Belief, ObjectState, WorldEvent
+        from planar_batting_msgs.msg import BatPlan, Belief, ObjectState, WorldEvent
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
-        from planar_batting_ros.nodes.common import CLOCK_QOS, EVENT_QOS, SENSOR_QOS
+        from planar_batting_ros.nodes.common import CLOCK_QOS, EVENT_QOS
+
+        # The summary wants every message: a deep history, so a busy machine that delays this
+        # process's executor drops nothing (the nodes' sensor streams keep 100).
+        deep = EVENT_QOS
 
         kinds = {WorldEvent.KIND_IMPACT_BAT: "impact_bat", WorldEvent.KIND_IMPACT_WALL:
                  "impact_wall", WorldEvent.KIND_GOAL_PASS: "goal_pass",
@@ -154,11 +159,15 @@ class TrialObserver:
         node.create_subscription(Clock, "/clock", lambda m: tally.on_clock(
             stamp_ns(m.clock) / NANOSECONDS), CLOCK_QOS)
         node.create_subscription(WorldEvent, "world/events", lambda m: tally.on_event(
-            kinds.get(m.kind, str(m.kind)), m.detail), EVENT_QOS)
+            kinds.get(m.kind, str(m.kind)), m.detail), deep)
         node.create_subscription(ObjectState, "world/object_state", lambda m: tally.on_truth(
-            stamp_ns(m.header.stamp), m.x, m.y, m.in_play), SENSOR_QOS)
+            stamp_ns(m.header.stamp), m.x, m.y, m.in_play), deep)
         node.create_subscription(Belief, "estimator/belief", lambda m: tally.on_belief(
-            stamp_ns(m.header.stamp), m.mean.x, m.mean.y), SENSOR_QOS)
+            stamp_ns(m.header.stamp), m.mean.x, m.mean.y), deep)
+        modes = {BatPlan.MODE_HOLD: "HOLD", BatPlan.MODE_SINUSOID: "SINUSOID",
+                 BatPlan.MODE_STRIKE: "STRIKE"}
+        node.create_subscription(BatPlan, "planner/bat_plan", lambda m: tally.on_plan(
+            modes.get(m.mode, str(m.mode))), deep)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
         self.thread = threading.Thread(target=self._spin, name="run observer", daemon=True)
@@ -269,7 +278,7 @@ def wait_for_last_beliefs(graph, tally):
     """After the trial's end the estimator may still be working on its last frames."""
     deadline = time.monotonic() + DRAIN_WAIT
     count, quiet_since = len(tally.beliefs), time.monotonic()
-    while time.monotonic() < deadline and time.monotonic() - quiet_since < 0.5:
+    while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET:
         graph.raise_if_any_died()
         time.sleep(0.1)
         if len(tally.beliefs) != count:
@@ -378,7 +387,8 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
                 observer.close()
     launching.remove_stale_shm(shm_before)
     wall = time.monotonic() - wall_start
-    print_summary(tally, duration, wall, output, codes)
+    print_summary(tally, trial.world, duration, wall, output, codes,
+                  list(graph.processes.values()))
     if status == 1 or any(code != 0 for code in codes.values()):
         report = dead_process_report(graph)
         unclean = [f"{name} ({code})" for name, code in codes.items() if code != 0]
@@ -390,10 +400,11 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
     return status
 
 
-def print_summary(tally, duration, wall, output, codes):
+def print_summary(tally, world, duration, wall, output, codes, processes):
     print(f"summary: {tally.sim_time:.1f} of {duration:g} s of sim time in {wall:.1f} s of wall "
           f"time")
-    for line in summary_lines(tally, duration):
+    frames = round(duration * min(c.rate for c in world.cameras))
+    for line in summary_lines(tally, duration, frames):
         print(line)
     bags = sorted(bringup.bag_directory(output).glob("*.mcap"))
     if bags:
@@ -401,6 +412,21 @@ def print_summary(tally, duration, wall, output, codes):
     else:
         print("recording: none (no recorder ran, or it wrote no bag)")
     print("processes: " + ", ".join(f"{name} exit {code}" for name, code in codes.items()))
+    for line in node_reports(processes):
+        print(f"  {line}")
+
+
+def node_reports(processes) -> list[str]:
+    """Each node's own summary of its run: the last line it printed as ``<node>: ...`` (the
+    estimator's update times, the planner's planning times, the recorder's message count)."""
+    reports = []
+    for process in processes:
+        prefix = f"{process.name}: "
+        lines = [line for line in process.output().splitlines()
+                 if line.startswith(prefix) and not line.startswith(prefix + " ")]
+        if lines:
+            reports.append(lines[-1])
+    return reports
 
 
 if __name__ == "__main__":

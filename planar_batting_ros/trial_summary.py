@@ -2,10 +2,11 @@
 
 :class:`TrialTally` is fed plain values (the bring-up's observer node converts the messages):
 world events (goal passes per delta from ``GOAL_PASS``'s ``detail`` ``delta=0.10``, drains, bat
-and wall impacts, serves), the true state on ``world/object_state`` and the estimator's
-beliefs. The estimator's error is the distance between a belief's mean position and the true
-centre of mass at the belief's stamp, which is the stamp of the object state its camera frames
-imaged (README, Time): matched exactly, by stamp, and only while an object is in play.
+and wall impacts, serves), the planner's plans by mode, the true state on ``world/object_state``
+and the estimator's beliefs. The estimator's error is the distance between a belief's mean
+position and the true centre of mass at the belief's stamp, which is the stamp of the object
+state its camera frames imaged (README, Time): matched exactly, by stamp, and only while an
+object is in play.
 It imports nothing of ROS, so it is tested without a graph.
 """
 
@@ -31,6 +32,7 @@ class TrialTally:
     sim_time: float = 0.0  # newest /clock [s]
     truth: dict = field(default_factory=dict)  # {stamp [ns]: (x, y)} while in play
     beliefs: list = field(default_factory=list)  # [(stamp [ns], x, y)] of belief means
+    plans: Counter = field(default_factory=Counter)  # {mode name: plans published}
 
     def on_clock(self, seconds: float) -> None:
         self.sim_time = max(self.sim_time, seconds)
@@ -39,6 +41,9 @@ class TrialTally:
         self.events[kind] += 1
         if kind == "goal_pass" and detail.startswith("delta="):
             self.goal_passes[detail.removeprefix("delta=")] += 1
+
+    def on_plan(self, mode: str) -> None:
+        self.plans[mode] += 1
 
     def on_truth(self, stamp_ns: int, x: float, y: float, in_play: bool) -> None:
         if in_play:
@@ -84,15 +89,20 @@ def error_rows(stamps: np.ndarray, errors: np.ndarray, duration: float,
     return rows
 
 
-def summary_lines(tally: TrialTally, duration: float) -> list[str]:
-    """The summary's sections: goal passes per delta, events, the estimator's error."""
+def summary_lines(tally: TrialTally, duration: float, frames: int | None = None) -> list[str]:
+    """The summary's sections: goal passes per delta, events, the estimator's error
+    (``frames``: the camera frames the trial had, against which the beliefs are counted)."""
     passes = "  ".join(f"{d:.2f}: {tally.goal_passes.get(f'{d:.2f}', 0)}" for d in tally.deltas)
     lines = [f"goal passes per delta [m]: {passes}",
              f"drains: {tally.events['drain']}   bat impacts: {tally.events['impact_bat']}   "
              f"wall impacts: {tally.events['impact_wall']}   serves: {tally.events['serve']}"]
+    if tally.plans:
+        modes = ", ".join(f"{mode} {count}" for mode, count in sorted(tally.plans.items()))
+        lines.append(f"planner: {sum(tally.plans.values())} plans ({modes})")
     stamps, errors = tally.errors()
-    lines.append(f"estimator: {len(tally.beliefs)} beliefs, {errors.size} with the object in "
-                 "play; error of the belief's mean position [m]:")
+    of_frames = f" for {frames} camera frames" if frames is not None else ""
+    lines.append(f"estimator: {len(tally.beliefs)} beliefs{of_frames}, {errors.size} scored "
+                 "against the true state in play; error of the belief's mean position [m]:")
     if not tally.beliefs:
         lines.append("  no belief received")
         return lines

@@ -65,7 +65,7 @@ def test_world_sim_waits_for_the_subscribers_of_the_nodes_started():
     assert "world/object_state=4" in full  # two cameras, the recorder, the observer
     assert "joint_states=4" in full
     assert "camera/side/segment=2" in full and "camera/overhead/segment=2" in full
-    assert "planner/bat_plan=2" in full
+    assert "planner/bat_plan=3" in full
     today = bringup.wait_for_subscribers({"world_sim", "camera", "estimator"}, ["side"])
     assert today == ["/clock=2", "world/object_state=1", "joint_states=1",
                      "camera/side/segment=1"]
@@ -133,6 +133,8 @@ def test_the_tally_counts_events_and_scores_beliefs_at_their_stamps():
     for k in range(0, 300, 2):
         tally.on_belief(k * NANOSECONDS // 20, float(k) + 0.1 * (k >= 200), 0.0)
     tally.on_belief(123, 0.0, 0.0)  # a stamp without a true state is not scored
+    tally.on_plan("HOLD")
+    tally.on_plan("STRIKE")
     stamps, errors = tally.errors()
     assert len(errors) == 140 and stamps.max() < 14.0
     rows = error_rows(stamps, errors, duration=15.0)
@@ -142,6 +144,7 @@ def test_the_tally_counts_events_and_scores_beliefs_at_their_stamps():
     lines = summary_lines(tally, duration=15.0)
     assert lines[0] == "goal passes per delta [m]: 0.07: 0  0.15: 2"
     assert lines[1].startswith("drains: 1   bat impacts: 1")
+    assert lines[2] == "planner: 2 plans (HOLD 1, STRIKE 1)"
     assert any(line.strip().startswith("10-15") for line in lines)
 
 
@@ -212,3 +215,9 @@ def test_the_launch_file_refuses_a_bad_number_in_one_line(monkeypatch):
         launch_file.trial_options({"particles": "many"})
     with pytest.raises(ConfigError, match="unknown strategy"):
         launch_file.trial_options({"strategy": "Z"})
+
+
+def test_the_strategy_names_are_the_planners():
+    from planar_batting_ros.planning.strategies import STRATEGIES
+
+    assert tuple(STRATEGIES) == bringup.STRATEGIES

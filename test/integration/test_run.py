@@ -108,9 +108,10 @@ def test_ctrl_c_stops_the_graph_cleanly(ros_env, run_directory, tmp_path):
 @pytest.mark.timeout(240)
 def test_a_node_that_dies_ends_the_run_with_its_last_lines(ros_env, run_directory, tmp_path):
     log = tmp_path / "run.log"
-    with open(log, "w") as output:
+    with open(log, "w") as output:  # namespaced: sim time starts only if the waits resolve
         run = subprocess.Popen([*COMMAND, "--output", str(run_directory), "--duration", "600",
-                                "--particles", "200"], env=ros_env, stdout=output,
+                                "--particles", "200", "--namespace", "rig1"], env=ros_env,
+                               stdout=output,
                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         wait_for_line(log, "sim time started after", run, START_DEADLINE)
@@ -127,6 +128,7 @@ def test_a_node_that_dies_ends_the_run_with_its_last_lines(ros_env, run_director
     assert "process exited early: estimator (exit code -9)" in text
     assert "estimator exited with code -9; its last lines:" in text
     assert "  | [INFO]" in text and "particles, cameras side, overhead" in text
+    assert "[rig1.estimator]" in text
     assert "world_sim exit 0" in text
 
 
