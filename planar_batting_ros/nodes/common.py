@@ -114,9 +114,25 @@ def run(node_class, args=None) -> None:
         # that is the shutdown; before one it is a real error.
         if rclpy.ok():
             raise
+    except SystemError as error:
+        # Ctrl-C inside a compiled (numba) kernel, e.g. during a planner's decision, comes out
+        # as a SystemError caused by the KeyboardInterrupt: that is the interrupt too.
+        if not _caused_by(error, KeyboardInterrupt):
+            raise
     finally:
         if node is not None:
             if hasattr(node, "close"):
                 node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _caused_by(error: BaseException, kind: type) -> bool:
+    """Whether ``kind`` is ``error`` or in its chain of causes and contexts."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, kind):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
