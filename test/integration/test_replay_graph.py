@@ -66,6 +66,21 @@ class Listener:
         self.node.spin_until(lambda: False, timeout=0.5)  # what is still in flight
 
 
+def wait_until_idle(process, timeout=60.0):
+    """Wait until ``process`` used (nearly) no CPU for a second: it took all it was sent."""
+    def ticks():
+        fields = open(f"/proc/{process.pid}/stat").read().rsplit(")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])
+
+    deadline, before = time.monotonic() + timeout, ticks()
+    while time.monotonic() < deadline:
+        time.sleep(1.0)
+        if ticks() - before <= 5:
+            return
+        before = ticks()
+    raise AssertionError(f"{process.name} never went idle")
+
+
 def start_replay(ros_graph, bag, *parameters, waits="[/chatter, /other, /clock]"):
     args = ["--ros-args", "-p", f"bag:={bag}", "-p", f"wait_for_subscribers:={waits}",
             "-p", "wait_timeout:=60.0"]
@@ -172,3 +187,29 @@ def test_replay_refuses_bad_parameters(ros_graph, tmp_path):
         lines = process.output().strip().splitlines()
         assert process.returncode == 2, process.output()
         assert len(lines) == 1 and lines[0].startswith("replay: error:") and words in lines[0]
+
+
+def test_a_recorded_bag_replays_the_recorded_bytes(ros_graph, rclpy_node, tmp_path):
+    """recorder -> bag -> replay: a raw subscriber gets back exactly what was published."""
+    node = rclpy_node.node
+    publisher = node.create_publisher(String, "/round_trip", DEEP)
+    recorder = ros_graph.start_executable(
+        "recorder", ["--ros-args", "-p", f"output:={tmp_path / 'recorded'}",
+                     "-p", "topics:=[/round_trip]"])
+    assert rclpy_node.spin_until(lambda: publisher.get_subscription_count() >= 1,
+                                 timeout=60), recorder.output()
+    for k in range(50):
+        publisher.publish(String(data=f"round trip {k}"))
+    wait_until_idle(recorder)
+    assert ros_graph.stop(["recorder"]) == {"recorder": 0}, recorder.output()
+    sent = [m.data for m in BagReader(tmp_path / "recorded").messages(["/round_trip"])]
+    assert len(sent) == 50
+    node.destroy_publisher(publisher)
+    got = []
+    node.create_subscription(String, "/round_trip", got.append, DEEP, raw=True)
+    replay = start_replay(ros_graph, tmp_path / "recorded", "rate:=10.0",
+                          waits="[/round_trip]")
+    listener = Listener(rclpy_node, topics=())
+    listener.spin_until_exit(replay)
+    assert replay.returncode == 0, replay.output()
+    assert got == sent
