@@ -72,6 +72,10 @@ class Recorder(Node):
         period = declare(self, "discovery_period", 0.1,
                          "how often the graph is searched for new topics [s of wall time]",
                          low=0.01, high=60.0, read_only=True)
+        status_period = declare(self, "status_period", 0.0,
+                                "how often the messages recorded so far are logged, one line; "
+                                "0: never [s of wall time]", low=0.0, high=3600.0,
+                                read_only=True)
         if compression not in COMPRESSIONS:
             raise ConfigError(f"parameter 'compression' must be one of {sorted(COMPRESSIONS)}, "
                               f"got {compression!r}")
@@ -92,7 +96,10 @@ class Recorder(Node):
         self._clock_ns: int | None = None  # sim time of the last /clock recorded
         self._discover()
         # A wall-clock timer: on sim time a ROS timer would not fire before the first /clock.
-        self.create_timer(period, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(period, self._discover, clock=wall)
+        if status_period:
+            self.create_timer(status_period, self._log_status, clock=wall)
         self.get_logger().info(f"recorder: recording to {self.bag.mcap_path} "
                                f"({compression} chunks of {chunk_size} bytes)")
 
@@ -136,6 +143,11 @@ class Recorder(Node):
         now = self._clock_ns if self._clock_ns is not None else clock_nanoseconds(
             self.get_clock())
         self.bag.write(topic, data, now)
+
+    def _log_status(self) -> None:
+        counts = self.message_counts()
+        listed = ", ".join(f"{topic} {count}" for topic, count in sorted(counts.items()))
+        self.get_logger().info(f"recorded {sum(counts.values())} messages: {listed}")
 
     def message_counts(self) -> dict[str, int]:
         """Messages recorded so far per topic."""

@@ -34,30 +34,38 @@ CAMERA_TYPE = "planar_batting_msgs/msg/CameraSegment"
 MESSAGE_RECORD_OVERHEAD = 31  # [bytes] an MCAP message record around its payload
 
 
-def start_recorder(ros_graph, output, *parameters):
-    args = ["--ros-args", "-p", f"output:={output}", "-p", "use_sim_time:=true"]
+def start_recorder(ros_graph, output, *parameters, node_name="recorder"):
+    """The recorder, named ``node_name``: a test that waits for it by name must not find the
+    lingering entry of a recorder an earlier test killed (discovery keeps a participant that
+    died without saying so until its lease runs out, 20 s)."""
+    args = ["--ros-args", "-r", f"__node:={node_name}", "-p", f"output:={output}",
+            "-p", "use_sim_time:=true", "-p", "status_period:=0.2"]
     for parameter in parameters:
         args += ["-p", parameter]
     return ros_graph.start_executable("recorder", args)
 
 
-def cpu_ticks(pid):
-    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
-    return int(fields[11]) + int(fields[12])  # utime + stime
+def status_counts(process):
+    """Per-topic counts of the recorder's last status line ("recorded N messages: /a 3, ...")."""
+    lines = [line for line in process.output().splitlines() if "recorded" in line
+             and "messages:" in line]
+    if not lines:
+        return {}
+    entries = lines[-1].split("messages:", 1)[1].split(",")
+    return {topic: int(count) for topic, count in (entry.split() for entry in entries if entry)}
 
 
-def wait_until_idle(process, timeout=60.0, window=1.0):
-    """Wait until ``process`` used (nearly) no CPU for ``window`` s: it has taken every message
-    queued for it. Asserting on what flows, not on how fast it was drained."""
+def wait_until_recorded(process, expected, timeout=120.0):
+    """Wait until the recorder says it has ``expected`` ({topic: count}) messages: it has taken
+    everything it was sent (asserting on what flows, not on how fast it drained)."""
     deadline = time.monotonic() + timeout
-    before = cpu_ticks(process.pid)
     while time.monotonic() < deadline:
-        time.sleep(window)
-        now = cpu_ticks(process.pid)
-        if now - before <= 5:  # 50 ms of 1 s: the discovery timer, no messages
+        counts = status_counts(process)
+        if all(counts.get(topic, 0) >= count for topic, count in expected.items()):
             return
-        before = now
-    raise AssertionError(f"{process.name} never went idle")
+        assert process.running(), process.output()
+        time.sleep(0.2)
+    raise AssertionError(f"the recorder has {status_counts(process)}, not {expected}")
 
 
 def wait_for(predicate, ros_graph, rclpy_node, timeout, what):
@@ -82,9 +90,9 @@ def test_recorder_records_the_simulated_graph(ros_graph, rclpy_node, tmp_path):
     seen = defaultdict(list)
     for topic, kind in WORLD_TOPICS.items():
         node.create_subscription(kind, topic, seen[topic].append, DEEP, raw=True)
-    recorder = start_recorder(ros_graph, tmp_path / "run")
+    recorder = start_recorder(ros_graph, tmp_path / "run", node_name="recorder_of_the_graph")
     ros_graph.start_executable("camera")
-    ros_graph.wait_for_nodes(["recorder", "camera"], timeout=60)
+    ros_graph.wait_for_nodes(["recorder_of_the_graph", "camera"], timeout=60)
     wait_for(lambda: any(CAMERA_TYPE in types for types in ros_graph.topic_names().values()),
              ros_graph, rclpy_node, 60, "the camera's topic")
     camera_topic = next(t for t, types in ros_graph.topic_names().items() if CAMERA_TYPE in types)
@@ -102,8 +110,9 @@ def test_recorder_records_the_simulated_graph(ros_graph, rclpy_node, tmp_path):
     wait_for(lambda: len(seen["/joint_states"]) >= expected_joint_states
              and "reached" in ros_graph.processes["world_sim"].output(),
              ros_graph, rclpy_node, 120, "the simulated run")
-    wait_until_idle(recorder)
     rclpy_node.spin_until(lambda: False, timeout=0.5)
+    wait_until_recorded(recorder, {topic: len(seen[topic])
+                                   for topic in [*WORLD_TOPICS, camera_topic]})
     codes = ros_graph.stop(["recorder"])
     assert codes == {"recorder": 0}, ros_graph.report()
 
@@ -150,7 +159,7 @@ def test_recorder_finishes_the_bag_on_a_signal(ros_graph, rclpy_node, tmp_path, 
     recorder = start_recorder(ros_graph, tmp_path / "run", "use_sim_time:=false")
     topic = f"/chatter_{signal.Signals(signum).name.lower()}"
     texts = publish_strings(ros_graph, rclpy_node, 300, topic)
-    wait_until_idle(recorder)
+    wait_until_recorded(recorder, {topic: 300})
     recorder.signal(signum)
     recorder.popen.wait(timeout=30)
     assert recorder.returncode == 0, recorder.output()
@@ -163,9 +172,9 @@ def test_recorder_finishes_the_bag_on_a_signal(ros_graph, rclpy_node, tmp_path, 
 def test_after_sigkill_every_complete_chunk_is_readable(ros_graph, rclpy_node, tmp_path):
     chunk_size = 4096
     recorder = start_recorder(ros_graph, tmp_path / "run", "use_sim_time:=false",
-                              f"chunk_size:={chunk_size}")
+                              f"chunk_size:={chunk_size}", node_name="recorder_to_be_killed")
     texts = publish_strings(ros_graph, rclpy_node, 600, "/chatter_sigkill")
-    wait_until_idle(recorder)
+    wait_until_recorded(recorder, {"/chatter_sigkill": 600})  # then only the last chunk is open
     os.kill(recorder.pid, signal.SIGKILL)
     recorder.popen.wait(timeout=30)
     assert recorder.returncode == -signal.SIGKILL

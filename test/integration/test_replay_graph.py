@@ -66,19 +66,11 @@ class Listener:
         self.node.spin_until(lambda: False, timeout=0.5)  # what is still in flight
 
 
-def wait_until_idle(process, timeout=60.0):
-    """Wait until ``process`` used (nearly) no CPU for a second: it took all it was sent."""
-    def ticks():
-        fields = open(f"/proc/{process.pid}/stat").read().rsplit(")", 1)[1].split()
-        return int(fields[11]) + int(fields[12])
-
-    deadline, before = time.monotonic() + timeout, ticks()
-    while time.monotonic() < deadline:
-        time.sleep(1.0)
-        if ticks() - before <= 5:
-            return
-        before = ticks()
-    raise AssertionError(f"{process.name} never went idle")
+def assert_eventually(predicate, process, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline and process.running(), process.output()
+        time.sleep(0.2)
 
 
 def start_replay(ros_graph, bag, *parameters, waits="[/chatter, /other, /clock]"):
@@ -195,12 +187,13 @@ def test_a_recorded_bag_replays_the_recorded_bytes(ros_graph, rclpy_node, tmp_pa
     publisher = node.create_publisher(String, "/round_trip", DEEP)
     recorder = ros_graph.start_executable(
         "recorder", ["--ros-args", "-p", f"output:={tmp_path / 'recorded'}",
-                     "-p", "topics:=[/round_trip]"])
+                     "-p", "topics:=[/round_trip]", "-p", "status_period:=0.2"])
     assert rclpy_node.spin_until(lambda: publisher.get_subscription_count() >= 1,
                                  timeout=60), recorder.output()
     for k in range(50):
         publisher.publish(String(data=f"round trip {k}"))
-    wait_until_idle(recorder)
+    assert_eventually(lambda: "recorded 50 messages: /round_trip 50" in recorder.output(),
+                      recorder)
     assert ros_graph.stop(["recorder"]) == {"recorder": 0}, recorder.output()
     sent = [m.data for m in BagReader(tmp_path / "recorded").messages(["/round_trip"])]
     assert len(sent) == 50
