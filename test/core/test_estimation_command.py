@@ -53,7 +53,7 @@ def test_a_short_run_prints_every_row_with_its_target_and_bound(tmp_path, capsys
     figure, a column per count, the parameters set are in its title, and the plots (the
     reliability plot among them) are written."""
     argv = ["--world", "config/paper_world.yaml", "--trials", "1", "--particles", "70", "14",
-            "--duration", "4", "--kidnap", "1", "--no-position-observer",
+            "--duration", "4", "--kidnap", "1", "--no-position-observer", "--shape-samples", "16",
             "--param", "roughening=0.5", "--plots", str(tmp_path)]
     assert run_command(argv) == 0
     captured = capsys.readouterr()
