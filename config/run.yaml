@@ -16,7 +16,9 @@
     # Sim seconds per wall second. world_sim paces by the wall clock and nothing pushes back:
     # a faster clock than the estimator and planner keep up with queues their inputs and the
     # bat strikes late. At 1.0 the estimator was measured to keep up with 2,000 particles on
-    # a busy 2-core machine (README, estimator in the graph); raise it on a faster machine.
+    # a busy 2-core machine (README, estimator in the graph); strategy B's planner took
+    # seconds per decision there under heavy load (its closing line counts late strikes):
+    # lower it on a loaded machine, raise it on a faster one.
     real_time_factor: 1.0
     duration: 60.0
     random_seed: 0

@@ -12,7 +12,15 @@ every node but world_sim on sim time. world_sim holds sim time at 0 until every 
 subscribed, then runs the trial (``duration`` s of sim time at ``real_time_factor``) and stops.
 Meanwhile a progress line shows the sim time reached; then every process is stopped (SIGINT;
 the recorder last, so it finishes its bag with everything) and a summary is printed: goal
-passes per delta, drains and impacts, the estimator's error per 10 s of sim time, and the bag.
+passes per delta, drains and impacts, the planner's plans, the estimator's error per 10 s of
+sim time (the tally of :mod:`planar_batting_ros.trial_summary`, fed by an observer node in this
+process), the bag, and each node's own closing line.
+
+The real-time factor is 1.0 unless asked (config/run.yaml): world_sim paces by the wall clock
+and nothing pushes back, so a clock faster than the estimator keeps up with drops camera frames
+and makes strikes late. At 1.0 the estimator kept up with 2,000 particles on a busy 2-core
+machine (README); the planner's strategy B took seconds per decision on this machine under
+heavy load (its closing line counts strikes decided too late), where a factor below 1 helps.
 
 The run's directory (``--output``, default ``runs/<UTC date-time>``) holds ``parameters.yaml``
 (what every node was given), ``logs/<process>.log`` and the bag (``bag/``).
@@ -46,6 +54,7 @@ PROGRESS_SIM_STEP = 10.0  # [s of sim time] between progress lines in a log (not
 DRAIN_WAIT = 10.0  # [s of wall time] at most, for the last beliefs after the trial's end
 DRAIN_QUIET = 1.0  # [s of wall time] without a belief after which the estimator is done
 TAIL_LINES = 15  # a dead process's last lines shown
+STOP_WAITS = {"sigint_timeout": 30.0, "sigterm_timeout": 10.0}  # [s of wall time]
 
 
 class OptionParser(argparse.ArgumentParser):
@@ -245,6 +254,21 @@ class Progress:
             self.width = 0
 
 
+def refuse_a_busy_domain(observer, domain_id: int, namespace: str) -> None:
+    """Raise LaunchError if a /clock publisher other than this trial's world_sim is there.
+
+    Its clock would drive this trial's observer and nodes (seen: a test session whose
+    pid-derived domain was ours). Checked until sim time starts, as discovery allows.
+    """
+    ours = (namespace or "/", "world_sim")
+    clocks = [(info.node_namespace, info.node_name)
+              for info in observer.node.get_publishers_info_by_topic("/clock")]
+    if len(clocks) > 1 or any(clock != ours for clock in clocks):
+        raise launching.LaunchError(
+            f"ROS domain {domain_id} already has a /clock publisher (another graph is running "
+            "there): choose another with --domain-id or ROS_DOMAIN_ID")
+
+
 def run_trial(graph, processes, observer, duration, wait_entries, startup_timeout):
     """Start the processes and follow the trial to its end; raise LaunchError if one dies."""
     tally = observer.tally
@@ -262,6 +286,8 @@ def run_trial(graph, processes, observer, duration, wait_entries, startup_timeou
                 sim_started = time.monotonic()
                 progress.end()
                 print(f"sim time started after {sim_started - began:.1f} s", flush=True)
+            if sim_started is None:
+                refuse_a_busy_domain(observer, graph.domain_id, observer.node.get_namespace())
             missing = observer.missing_subscribers(wait_entries) if sim_started is None else ()
             if sim_started is None and time.monotonic() - began > startup_timeout:
                 raise launching.LaunchError(f"sim time did not start within "
@@ -286,11 +312,15 @@ def wait_for_last_beliefs(graph, tally):
 
 
 def stop_graph(graph):
-    """Stop every process, the recorder last (it must see the others' last messages)."""
+    """Stop every process, the recorder last (it must see the others' last messages).
+
+    The waits are generous: on a loaded 2-core machine a node's shutdown (destroying its DDS
+    entities, ending its threads) has taken more than 15 s after its closing line.
+    """
     first = [name for name in graph.processes if name != "recorder"]
-    codes = graph.stop(first) if first else {}
+    codes = graph.stop(first, **STOP_WAITS) if first else {}
     if "recorder" in graph.processes:
-        codes.update(graph.stop(["recorder"]))
+        codes.update(graph.stop(["recorder"], **STOP_WAITS))
     return codes
 
 
@@ -387,8 +417,9 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
                 observer.close()
     launching.remove_stale_shm(shm_before)
     wall = time.monotonic() - wall_start
-    print_summary(tally, trial.world, duration, wall, output, codes,
-                  list(graph.processes.values()))
+    if graph.processes:
+        print_summary(tally, trial.world, duration, wall, output, codes,
+                      list(graph.processes.values()))
     if status == 1 or any(code != 0 for code in codes.values()):
         report = dead_process_report(graph)
         unclean = [f"{name} ({code})" for name, code in codes.items() if code != 0]

@@ -132,7 +132,8 @@ def test_stale_shared_memory_files_are_removed(ros_graph):
     ros_graph.start('msg_echo', [sys.executable, echo, 'Belief'])
     ros_graph.wait_for_nodes(['msg_echo'], timeout=30)
     assert launching.shm_files() - before, 'Fast DDS made no /dev/shm files: nothing to test'
-    assert ros_graph.stop() == {'msg_echo': 0}
+    # Stopped either way: a SIGINT that lands before the node spins ends it by the signal.
+    assert ros_graph.stop()['msg_echo'] in (0, -signal.SIGINT)
     launching.remove_stale_shm(before)
     left = launching.shm_files() - before
     assert not left - launching.shm_files_in_use(), 'stale files were left behind'

@@ -61,7 +61,7 @@ def run_directory(tmp_path):
 def test_a_short_trial_runs_end_to_end(ros_env, run_directory):
     declared = launching.node_executables()
     run = start_run(ros_env, run_directory, "--duration", "5", "--seed", "4",
-                    "--particles", "500")
+                    "--particles", "200")
     out, err = run.communicate(timeout=START_DEADLINE + TRIAL_DEADLINE)
     assert run.returncode == 0, f"{out}\n{err}"
     assert "Traceback" not in out + err
@@ -80,8 +80,9 @@ def test_a_short_trial_runs_end_to_end(ros_env, run_directory):
     if "recorder" in declared:
         assert ".mcap" in out.split("recording: ")[1].splitlines()[0]
     assert all(f"{name} exit 0" in out for name in ("world_sim", "estimator"))
+    assert "  estimator: " in out  # the node's own closing line
     parameters = (run_directory / "parameters.yaml").read_text()
-    assert "particle_count: 500" in parameters
+    assert "particle_count: 200" in parameters
     assert (run_directory / "logs" / "world_sim.log").is_file()
 
 
@@ -130,6 +131,19 @@ def test_a_node_that_dies_ends_the_run_with_its_last_lines(ros_env, run_director
     assert "  | [INFO]" in text and "particles, cameras side, overhead" in text
     assert "[rig1.estimator]" in text
     assert "world_sim exit 0" in text
+
+
+def test_a_domain_with_another_clock_is_refused(ros_env, rclpy_node, run_directory):
+    from rosgraph_msgs.msg import Clock
+
+    rclpy_node.node.create_publisher(Clock, "/clock", 10)  # another graph's clock
+    result = subprocess.run([*COMMAND, "--output", str(run_directory), "--duration", "5"],
+                            env=ros_env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1
+    # The first line says why; the trial's processes, stopped while starting, may follow with
+    # their last lines (a node stopped in its imports prints Python's KeyboardInterrupt).
+    assert result.stderr.splitlines()[0].startswith(
+        f"error: ROS domain {ros_env['ROS_DOMAIN_ID']} already has a /clock publisher")
 
 
 @pytest.mark.parametrize("options, message", [
