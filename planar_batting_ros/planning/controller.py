@@ -191,8 +191,16 @@ class BatController:
             if math.isfinite(now):
                 self._trajectory = self._hold(now, theta, rate)
             return self._within_limits(theta, 0.0)
-        angle, _ = self._trajectory.sample(now)
-        _, ahead = self._trajectory.sample(now + self.period)
+        try:
+            angle, _ = self._trajectory.sample(now)
+            _, ahead = self._trajectory.sample(now + self.period)
+        except (ValueError, OverflowError):  # a time so far off the plan overflows
+            angle, ahead = math.nan, math.nan
+        if not (math.isfinite(angle) and math.isfinite(ahead)):
+            self._trajectory = self._hold(now, theta, rate)
+            self.warning = f"the plan gave no setpoint at {now:.6g} s; holding"
+            angle, _ = self._trajectory.sample(now)
+            _, ahead = self._trajectory.sample(now + self.period)
         return self._within_limits(angle, ahead)
 
     def preview(self, now: float, horizon: float, step: float):
@@ -220,6 +228,8 @@ class BatController:
     def _within_limits(self, theta: float, rate: float) -> tuple[float, float]:
         cfg = self.config
         # The trajectories stay within the limits; the clip is the last line of defence.
+        if not (math.isfinite(theta) and math.isfinite(rate)):
+            theta, rate = 0.5 * (cfg.angle_min + cfg.angle_max), 0.0
         theta = float(np.clip(theta, cfg.angle_min, cfg.angle_max))
         rate = float(np.clip(rate, -cfg.velocity_limit, cfg.velocity_limit))
         return theta, rate

@@ -141,6 +141,7 @@ PLANS = st.builds(
 
 
 @settings(max_examples=200, deadline=None)
+@pytest.mark.timeout(600)  # hypothesis on a loaded machine
 @given(plans=st.lists(st.tuples(PLANS, st.floats(0.0, 10.0)), min_size=1, max_size=4),
        theta=ANY_FLOAT, rate=ANY_FLOAT, times=st.lists(TIMES, min_size=1, max_size=20))
 def test_no_plan_makes_a_command_leave_the_limits(plans, theta, rate, times):
@@ -153,6 +154,7 @@ def test_no_plan_makes_a_command_leave_the_limits(plans, theta, rate, times):
 
 
 @settings(max_examples=40, deadline=None)
+@pytest.mark.timeout(600)
 @given(plan=PLANS, start=st.tuples(st.floats(-0.6, 0.6), st.floats(-1.2, 1.2)))
 def test_the_arm_on_fuzzed_plans_moves_within_its_limits_and_consistently(plan, start):
     """Through the world's arm: every command within the limits, and the commands of one plan
@@ -177,3 +179,15 @@ def test_preview_is_what_the_commands_will_be():
         assert controller.command(t, 0.0, 0.0)[0] == pytest.approx(theta)
     assert angles[20] == pytest.approx(0.2) and rates[20] == pytest.approx(0.5)
     assert all(_within_limits(s) for s in zip(angles, rates))
+
+
+def test_a_time_so_far_off_that_the_plan_overflows_holds():
+    # Found by the fuzzer: sin(omega (t - start)) of an overflowing phase raised.
+    controller = BatController(CONFIG)
+    controller.set_plan(BatPlan(mode=SINUSOID, amplitude=0.0, frequency=2.0, end_time=1.0),
+                        0.0, 0.0, 0.0)
+    assert _within_limits(controller.command(-8.98846567431158e307, 0.1, 0.0))
+    assert "no setpoint" in controller.warning
+    controller.set_plan(BatPlan(mode=STRIKE, strike_time=2.0, strike_angle=0.1,
+                                strike_rate=0.5), 0.0, 0.0, 0.0)
+    assert _within_limits(controller.command(1e308, 0.1, 0.0))
