@@ -56,7 +56,8 @@ wind-up point is out of the joint's range or out of reach in time, the single ba
 profile above runs over the whole duration instead.
 
 The nearest feasible target, when the requested one is not, minimises ``(theta - theta*)^2 +
-(RATE_WEIGHT (theta_dot - theta_dot*))^2`` over the reachable states at t*: the angle decides
+(RATE_WEIGHT (theta_dot - theta_dot*))^2`` over the reachable states at t* (the reachable
+angles for each of RATE_CANDIDATES final rates, and the target's rate): the angle decides
 whether the bat meets the object there at all, the rate only how it leaves. After t* the bat
 brakes at the acceleration limit to rest (the target's own margin keeps it within the limits)
 and holds.
