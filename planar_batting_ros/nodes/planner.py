@@ -6,7 +6,10 @@ stamp (the estimator publishes both per update; they may arrive in either order)
 ``Planner.decide`` with the newest measured joint state, at the belief's stamp; when the
 decision is a new plan it is published on ``planner/bat_plan`` (BatPlan, stamped with that
 time) and logged with its planning time (``BatPlan.planning_time``, the decision's wall time
-[s]). A strike decided too late (its strike time already past on the node's clock when the
+[s]). Decisions run in a thread of their own, always on the newest paired belief: while one takes
+seconds (the look-ahead on a loaded machine), the executor keeps taking the beliefs that arrive,
+and the next decision starts from the latest of them instead of working through a backlog of
+stale ones. A strike decided too late (its strike time already past on the node's clock when the
 decision is done: a long decision near the contact) is not published, with a warning: the bat
 controller would refuse it and hold, while the plan it follows is still the best one it has.
 A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import threading
 
 import numpy as np
 from planar_batting_msgs.msg import BatPlan, Belief, ParticleSet
@@ -94,6 +98,14 @@ class Planner(Node):
         self.late = None  # the last plan decided too late to publish
         self.late_decisions = 0
         self.planning_times: list[float] = []
+        self._core_lock = threading.Lock()  # the core planner is used by one thread at a time
+        self._newest_lock = threading.Lock()
+        self._newest = None  # (stamp, Belief, ParticleSet) waiting for the decision thread
+        self._wake, self._stop = threading.Event(), threading.Event()
+        self._failure: Exception | None = None
+        self._decider = threading.Thread(target=self._decide_loop, name="planner decisions",
+                                         daemon=True)
+        self._decider.start()
         self.plan_pub = self.create_publisher(BatPlan, "planner/bat_plan", EVENT_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         self.create_subscription(Belief, "estimator/belief", self._on_belief, SENSOR_QOS)
@@ -113,7 +125,9 @@ class Planner(Node):
         if self.published is None:
             # Open loop: the one sinusoid; closed loop: HOLD until the first belief.
             now = conversions.to_seconds(msg.header.stamp)
-            self._publish(self.core.decide(None, None, None, joint, now), now)
+            with self._core_lock:
+                if self.published is None:
+                    self._publish(self.core.decide(None, None, None, joint, now), now)
 
     def _on_belief(self, msg: Belief) -> None:
         stamp = conversions.to_seconds(msg.header.stamp)
@@ -129,16 +143,40 @@ class Planner(Node):
         self._forget_before(stamp - PAIRING_WINDOW)
         if stamp not in self.beliefs or stamp not in self.particle_sets:
             return
-        belief_msg, particle_msg = self.beliefs.pop(stamp), self.particle_sets.pop(stamp)
-        if self.joint is None or not self.core.needs_filter:
+        paired = (stamp, self.beliefs.pop(stamp), self.particle_sets.pop(stamp))
+        with self._newest_lock:
+            if self._newest is None or self._newest[0] < stamp:
+                self._newest = paired
+        self._wake.set()
+
+    def _decide_loop(self) -> None:
+        try:
+            while not self._stop.is_set():
+                if not self._wake.wait(0.1):
+                    continue
+                self._wake.clear()
+                with self._newest_lock:
+                    paired, self._newest = self._newest, None
+                if paired is not None and not self._stop.is_set():
+                    self._decide(*paired)
+        except Exception as error:  # noqa: BLE001 - handed to the main thread
+            if self._stop.is_set() or not self.context.ok():
+                return  # a publish interrupted by the shutdown
+            self._failure = error
+            self.context.try_shutdown()
+
+    def _decide(self, stamp: float, belief_msg: Belief, particle_msg: ParticleSet) -> None:
+        joint = self.joint
+        if joint is None or not self.core.needs_filter:
             return
         rows, weights = conversions.particle_rows(particle_msg)
         if len(weights) == 0:
             return
-        plan = self.core.decide(conversions.belief_summary(belief_msg),
-                                BodyState.from_matrix(rows), weights / weights.sum(),
-                                self.joint, stamp)
-        self._publish(plan, stamp)
+        with self._core_lock:
+            plan = self.core.decide(conversions.belief_summary(belief_msg),
+                                    BodyState.from_matrix(rows), weights / weights.sum(),
+                                    joint, stamp)
+            self._publish(plan, stamp)
 
     def _forget_before(self, stamp: float) -> None:
         """Drop unpaired messages stamped before ``stamp`` (their partner was lost)."""
@@ -167,11 +205,17 @@ class Planner(Node):
         self.get_logger().info(_describe(plan))
 
     def close(self) -> None:
+        """Stop the decision thread (before the node is destroyed); raise what failed in it."""
+        self._stop.set()
+        self._wake.set()
+        self._decider.join(timeout=30.0)
         if self.planning_times:
             ms = 1e3 * np.asarray(self.planning_times)
             print(f"planner: {len(ms)} plans, planning time p50 {np.median(ms):.1f} ms, "
                   f"max {ms.max():.1f} ms, {self.late_decisions} strikes decided too late",
                   file=sys.stderr, flush=True)
+        if self._failure is not None:
+            raise self._failure
 
 
 def _describe(plan) -> str:

@@ -58,6 +58,7 @@ class Graph:
 
     def close(self):
         self.executor.shutdown()
+        self.node.close()
         self.probe.destroy_node()
         self.node.destroy_node()
 
@@ -103,7 +104,7 @@ def test_open_loop_publishes_its_one_sinusoid(graph):
 ])
 def test_bad_parameters_are_refused_with_one_line(context, name, value, words):
     with pytest.raises(ConfigError) as error:
-        Planner(context=context, parameter_overrides=[Parameter(name, value=value)])
+        Planner(context=context, parameter_overrides=[Parameter(name, value=value)]).close()
     assert words in str(error.value) and "\n" not in str(error.value)
 
 
