@@ -39,6 +39,10 @@ SIM_SECONDS = 30.0
 REAL_TIME_FACTOR = 0.25
 STRIKE_WINDOW = 0.3  # [s] a bat impact this close to a strike's time is that strike's
 ARRIVAL_SLACK = 0.05  # [s] the controller may take a plan this much later than this test
+# [rad] where the arm is at a strike's time, against the plan: in lockstep it is within 2e-5
+# (test/core/test_strike.py); in the graph each period a setpoint comes late costs up to
+# 0.005 rad at 1 rad/s, and a starved controller on a loaded machine was seen 7 periods late.
+ARM_TOLERANCE = 0.05
 
 
 def _start_graph(ros_graph):
@@ -168,5 +172,5 @@ def _assert_the_arm_struck(plans, arrivals, joints, ros_graph):
         followed.append(abs(joint.position[0] - plan.strike_angle))
     assert followed, f"no strike in force at its time could be reached when it arrived\n" \
                      f"{ros_graph.report()}"
-    assert all(error <= 0.02 for error in followed), (followed, ros_graph.report())
+    assert all(error <= ARM_TOLERANCE for error in followed), (followed, ros_graph.report())
     return followed
