@@ -70,7 +70,8 @@ applies throughout), and the arm turns a position error e into a rate error of u
 closes it. Planned at the full acceleration limit, the arm cannot close those errors while the
 trajectory accelerates at the limit (the swing does, to the end) and misses the target by up to
 1.4e-2 rad and 0.08 rad/s; planned with :func:`planning_limits`, by 2.0e-5 rad and 2.4e-3 rad/s
-(2,000 random feasible targets; ``test/core/test_strike.py`` asserts 5e-5 rad and 5e-3 rad/s).
+(2,000 random feasible targets, ``python -m planar_batting_ros.bench.strike_tolerance``;
+``test/core/test_strike.py`` asserts 5e-5 rad and 5e-3 rad/s).
 """
 
 from __future__ import annotations

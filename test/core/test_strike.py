@@ -2,7 +2,8 @@
 
 The tolerance the arm reaches a feasible target with (``core.bat.JointFollower`` at 200 Hz,
 fed ``(theta(t), theta_dot(t + dt))`` at the start of each period, the strike planned with
-``planning_limits``): measured over 2,000 random feasible targets (seed 0), angle error at most
+``planning_limits``): measured over 2,000 random feasible targets (seed 0,
+``python -m planar_batting_ros.bench.strike_tolerance``), angle error at most
 2.0e-5 rad, rate error at most 2.4e-3 rad/s; planned at the full acceleration limit, 1.4e-2 rad
 and 0.08 rad/s.
 Asserted here with margins: ANGLE_TOLERANCE, RATE_TOLERANCE.
