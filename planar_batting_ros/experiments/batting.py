@@ -189,32 +189,40 @@ class Progress:
 
 
 def run_local(specs: list[TrialSpec], workers: int, progress: Progress | None = None,
-              deadline: float = math.inf) -> list[TrialResult]:
+              deadline: float = math.inf, on_result=None) -> list[TrialResult]:
     """The trials in ``workers`` local processes (1: in this process). No trial starts after
-    ``deadline`` seconds of wall time (those running finish)."""
+    ``deadline`` seconds of wall time (those running finish). ``on_result(result)`` sees each
+    result as it comes (the command line appends it to ``trials.partial.csv``)."""
     results = []
     started = time.perf_counter()
+
+    def report(result: TrialResult) -> None:
+        results.append(result)
+        if on_result:
+            on_result(result)
+        if progress:
+            progress.advance(f"{result.strategy}{result.trial}")
+
     if workers <= 1:
-        for spec in specs:
-            if time.perf_counter() - started > deadline:
-                break
-            results.append(run_trial(spec))
-            if progress:
-                progress.advance(f"{spec.strategy}{spec.trial}")
+        _run_serial(specs, started, deadline, report)
         return results
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_trial, spec): spec for spec in specs}
+        futures = [pool.submit(run_trial, spec) for spec in specs]
         for future in as_completed(futures):
             if future.cancelled():
                 continue
-            results.append(future.result())
-            if progress:
-                spec = futures[future]
-                progress.advance(f"{spec.strategy}{spec.trial}")
+            report(future.result())
             if time.perf_counter() - started > deadline:
                 for other in futures:
                     other.cancel()
     return results
+
+
+def _run_serial(specs, started: float, deadline: float, report) -> None:
+    for spec in specs:
+        if time.perf_counter() - started > deadline:
+            return
+        report(run_trial(spec))
 
 
 def run_dask(specs: list[TrialSpec], scheduler: str, progress: Progress | None = None
@@ -264,13 +272,13 @@ def whole_rounds(results: list[TrialResult], strategies) -> list[TrialResult]:
 
 
 def run_experiment(specs: list[TrialSpec], workers: int = 2, scheduler: str | None = None,
-                   progress: Progress | None = None, deadline: float = math.inf
-                   ) -> list[TrialResult]:
+                   progress: Progress | None = None, deadline: float = math.inf,
+                   on_result=None) -> list[TrialResult]:
     """Every trial through the chosen executor; results sorted by (strategy, trial)."""
     if scheduler:
         results = run_dask(specs, scheduler, progress)
     else:
-        results = run_local(specs, workers, progress, deadline)
+        results = run_local(specs, workers, progress, deadline, on_result)
     return sorted(results, key=lambda r: (r.strategy, r.trial))
 
 
@@ -399,18 +407,25 @@ def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else list(argv))
     specs = make_specs(args.strategies, args.trials, args.duration, args.seed,
                        args.world_config, args.particles, args.planner)
+    deltas = args.world_config.goal.deltas
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / "trials.partial.csv"
+    partial.write_text(trials_csv([], deltas))
+
+    def keep(result):  # every finished trial on disk at once: a cut-short run loses nothing
+        with partial.open("a") as stream:
+            stream.write(trials_csv([result], deltas).split("\n", 1)[1])
+
     started = time.perf_counter()
     results = run_experiment(specs, args.workers, args.scheduler, Progress(len(specs)),
-                             args.deadline)
+                             args.deadline, keep)
     wall = time.perf_counter() - started
     ran = len(results)
     results = whole_rounds(results, args.strategies)
     args.trials = len({r.trial for r in results})
     if not results:
         raise ConfigError("no round of trials completed before the deadline")
-    deltas = args.world_config.goal.deltas
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(results, deltas, caption_of(args))
     table += (f"\nWall time {wall:.0f} s for {ran} trials ({len(results)} in whole rounds) "
               f"with {args.workers if not args.scheduler else 'a Dask cluster'} workers.\n")
