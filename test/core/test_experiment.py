@@ -14,8 +14,10 @@ from planar_batting_ros.experiments import batting as experiment
 from planar_batting_ros.planning.planner import PlannerConfig
 from planar_batting_ros.planning.strategies import parse_strategies, strategy
 
-# Open-loop trials are the cheap ones; two strategies x two trials of 6 s keep this short.
-SPEC = dict(duration=6.0, world=WorldConfig(), particles=70, planner=PlannerConfig())
+# Open-loop trials are the cheap ones; two strategies x two trials of 4 s keep this short
+# (seconds on a quiet machine; the limit allows for a shared one).
+pytestmark = pytest.mark.timeout(900)
+SPEC = dict(duration=4.0, world=WorldConfig(), particles=70, planner=PlannerConfig())
 
 
 def specs(seed=0, names="E,I", trials=2):
@@ -24,7 +26,7 @@ def specs(seed=0, names="E,I", trials=2):
 
 
 def fingerprint(results):
-    return [(r.strategy, r.trial, r.passes, r.serves, r.impacts) for r in results]
+    return [(r.strategy, r.trial, r.passes, r.serves, r.impacts, r.first_serve) for r in results]
 
 
 def test_strategies_by_name_and_ranges():
