@@ -56,7 +56,8 @@ wind-up point is out of the joint's range or out of reach in time, the single ba
 profile above runs over the whole duration instead.
 
 The nearest feasible target, when the requested one is not, minimises ``(theta - theta*)^2 +
-(RATE_WEIGHT (theta_dot - theta_dot*))^2`` over the reachable states at t*: the angle decides
+(RATE_WEIGHT (theta_dot - theta_dot*))^2`` over the reachable states at t* (the reachable
+angles for each of RATE_CANDIDATES final rates, and the target's rate): the angle decides
 whether the bat meets the object there at all, the rate only how it leaves. After t* the bat
 brakes at the acceleration limit to rest (the target's own margin keeps it within the limits)
 and holds.
@@ -69,7 +70,8 @@ applies throughout), and the arm turns a position error e into a rate error of u
 closes it. Planned at the full acceleration limit, the arm cannot close those errors while the
 trajectory accelerates at the limit (the swing does, to the end) and misses the target by up to
 1.4e-2 rad and 0.08 rad/s; planned with :func:`planning_limits`, by 2.0e-5 rad and 2.4e-3 rad/s
-(2,000 random feasible targets; ``test/core/test_strike.py`` asserts 5e-5 rad and 5e-3 rad/s).
+(2,000 random feasible targets, ``python -m planar_batting_ros.bench.strike_tolerance``;
+``test/core/test_strike.py`` asserts 5e-5 rad and 5e-3 rad/s).
 """
 
 from __future__ import annotations
