@@ -85,6 +85,23 @@ def declare(node, name: str, default, description: str, *, low=None, high=None,
     return value
 
 
+def wait_entries(entries: list[str]) -> dict[str, int]:
+    """{topic: subscribers needed} from 'topic' and 'topic=count' entries (blank ones skipped).
+
+    The form of world_sim's and replay's ``wait_for_subscribers``.
+    """
+    wanted = {}
+    for entry in (e.strip() for e in entries):
+        if not entry:
+            continue
+        topic, _, count = entry.partition("=")
+        if not topic.strip() or (count and not (count.strip().isdigit() and int(count) >= 1)):
+            raise ConfigError(f"parameter 'wait_for_subscribers' entries must be 'topic' or "
+                              f"'topic=count' with count >= 1, got {entry!r}")
+        wanted[topic.strip()] = int(count) if count else 1
+    return wanted
+
+
 def seeded_sequence(seed: int):
     """The node's random source: ``-1`` draws the seed from entropy, else reproducible."""
     import numpy as np

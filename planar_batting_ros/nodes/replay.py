@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from planar_batting_ros.bag import BagError, BagReader
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes.bag_conversions import message_class, replay_qos
-from planar_batting_ros.nodes.common import CLOCK_QOS, declare, run
+from planar_batting_ros.nodes.common import CLOCK_QOS, declare, run, wait_entries
 
 CLOCK_TOPIC = "/clock"
 SLEEP_SLICE = 0.05  # [s] longest sleep between checks for a stop request
@@ -186,23 +186,6 @@ class Replay(Node):
         self._player.join(timeout=ACK_TIMEOUT + 5.0)
         if self._failure is not None:
             raise self._failure
-
-
-def wait_entries(entries: list[str]) -> dict[str, int]:
-    """{topic: subscribers needed} from 'topic' and 'topic=count' entries (blank ones skipped).
-
-    The same form as world_sim's ``wait_for_subscribers``.
-    """
-    wanted = {}
-    for entry in (e.strip() for e in entries):
-        if not entry:
-            continue
-        topic, _, count = entry.partition("=")
-        if not topic.strip() or (count and not (count.strip().isdigit() and int(count) >= 1)):
-            raise ConfigError(f"parameter 'wait_for_subscribers' entries must be 'topic' or "
-                              f"'topic=count' with count >= 1, got {entry!r}")
-        wanted[topic.strip()] = int(count) if count else 1
-    return wanted
 
 
 def main(args=None):

@@ -51,6 +51,7 @@ from planar_batting_ros.nodes.common import (
     default_config_path,
     run,
     seeded_sequence,
+    wait_entries,
 )
 
 WALL_TICK = 0.005  # [s] wall-clock period of the stepping thread
@@ -77,7 +78,7 @@ class WorldSim(Node):
         self.max_steps_per_tick = declare(self, "max_steps_per_tick", 200,
                                           "physics steps per wall tick at most", low=1,
                                           high=100000)
-        self.wait_topics = _wait_entries(declare(
+        self.wait_topics = wait_entries(declare(
             self, "wait_for_subscribers", [""],
             "topics that need subscribers before sim time starts: 'topic' (one) or "
             "'topic=count'", read_only=True))
@@ -207,20 +208,6 @@ class WorldSim(Node):
             self._next_markers = now + MARKER_PERIOD - 1e-6
             self.marker_pub.publish(markers.world_markers(
                 rig.config, rig.shapes, rig.joint.theta, row if rig.in_play else None, now))
-
-
-def _wait_entries(entries: list[str]) -> dict[str, int]:
-    """{topic: subscribers needed} from 'topic' and 'topic=count' entries (blank ones skipped)."""
-    wanted = {}
-    for entry in (e.strip() for e in entries):
-        if not entry:
-            continue
-        topic, _, count = entry.partition("=")
-        if not topic.strip() or (count and not (count.strip().isdigit() and int(count) >= 1)):
-            raise ConfigError(f"parameter 'wait_for_subscribers' entries must be 'topic' or "
-                              f"'topic=count' with count >= 1, got {entry!r}")
-        wanted[topic.strip()] = int(count) if count else 1
-    return wanted
 
 
 def main(args=None):
