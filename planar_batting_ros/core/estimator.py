@@ -330,7 +330,27 @@ class ParticleFilter:
                 math.exp(camera_evidence), self._misfit(k, readings[k], log_likelihood),
                 self.config))
             fused += log_likelihood
+        if not np.isfinite(_log_sum_exp(self.log_weights + fused)):
+            # Impossible under every particle (only without a likelihood floor): readings
+            # that would wipe the set out are treated as bad data.
+            self.rejected_count += len(valid)
+            return self._summarise(stamp, measured=False)
         bat_angle = track.state_at(stamp)[0]
+        self._correct(fused, valid, readings, bat_angle)
+        weights = np.exp(self.log_weights)
+        belief = self._summarise(stamp, weights=weights)
+        injected = int(round(fraction * self.pose_count))
+        pose_weights = self._pose_weights(weights)
+        if injected or 1.0 / np.sum(pose_weights ** 2) < (
+                self.config.resample_threshold * self.pose_count):
+            self._resample_set(pose_weights, injected, readings, bat_angle)
+            belief.resampled, belief.injected = True, injected * self.shape_count
+        return belief
+
+    def _correct(self, fused: np.ndarray, valid: list[int], readings, bat_angle: float) -> None:
+        """Fold the fused log-likelihood into the weights: at once, or in up to
+        ``tempering_stages`` tempered steps with resampling between them (progressive
+        correction), each step's likelihood evaluated on the set it meets."""
         remaining = 1.0
         for _ in range(self.config.tempering_stages - 1):
             step = self._tempering_step(fused, remaining)
@@ -343,22 +363,7 @@ class ParticleFilter:
             remaining -= step
             fused = sum(self._log_likelihood(k, readings[k]) for k in valid)
         posterior = self.log_weights + remaining * fused
-        log_evidence = _log_sum_exp(posterior)
-        if not np.isfinite(log_evidence):
-            # Impossible under every particle (only without a likelihood floor): readings
-            # that would wipe the set out are treated as bad data.
-            self.rejected_count += len(valid)
-            return self._summarise(stamp, measured=False)
-        self.log_weights = posterior - log_evidence
-        weights = np.exp(self.log_weights)
-        belief = self._summarise(stamp, weights=weights)
-        injected = int(round(fraction * self.pose_count))
-        pose_weights = self._pose_weights(weights)
-        if injected or 1.0 / np.sum(pose_weights ** 2) < (
-                self.config.resample_threshold * self.pose_count):
-            self._resample_set(pose_weights, injected, readings, bat_angle)
-            belief.resampled, belief.injected = True, injected * self.shape_count
-        return belief
+        self.log_weights = posterior - _log_sum_exp(posterior)
 
     def _pose_weights(self, weights: np.ndarray) -> np.ndarray:
         """(G,) each pose hypothesis's total weight."""

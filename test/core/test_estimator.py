@@ -124,8 +124,10 @@ def assert_belief_is_that_of(belief, moved, w):
 @pytest.mark.parametrize("frame", [1, 6, 16])
 def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame):
     """Posterior = prior x the product of the cameras' likelihoods, the prior predicted with the
-    bat's measured motion (a swinging bat), checked against the same computation done here."""
-    pf = make_filter(process_noise_stddev=0.0, seed=frame)
+    bat's measured motion (a swinging bat), checked against the same computation done here. (The
+    law of a frame applied at once: progressive correction, on by default, resamples between
+    its tempered steps.)"""
+    pf = make_filter(process_noise_stddev=0.0, seed=frame, tempering_stages=1)
     track = swinging_bat()
     stamps = 1.0 + 0.02 * np.arange(frame)  # the bat swings at 0.3-0.5 rad/s here
     truths = flying_truth(track, stamps)
@@ -134,7 +136,7 @@ def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame)
         pf.update(readings_of(truth, rng), stamp, track)
     readings = readings_of(truths[-1], rng)
     if frame == 1:
-        twin = make_filter(process_noise_stddev=0.0, seed=frame)
+        twin = make_filter(process_noise_stddev=0.0, seed=frame, tempering_stages=1)
         twin.initialize(stamps[0], track.state_at(stamps[0])[0])
         prior, log_prior, start = twin.particles, twin.log_weights, stamps[0]
         assert np.allclose(np.exp(log_prior), 1.0 / len(prior))
@@ -160,7 +162,11 @@ def test_the_first_prior_is_uniform_over_the_free_table_with_every_shape_on_each
     prior = pf.particles
     s = len(SHAPES)
     poses = prior.as_matrix().reshape(-1, s, 7)
-    assert np.all(poses[:, :, :6] == poses[:, :1, :6]), "a hypothesis's members differ in pose"
+    shared = [0, 1, 3, 4]  # x, y, vx, vy: the centre of mass's track
+    assert np.all(poses[:, :, shared] == poses[:, :1, shared]), \
+        "a hypothesis's members differ in their centre of mass's track"
+    assert not np.any(poses[:, 1:, 2] == poses[:, :1, 2]), \
+        "a hypothesis's members share an angle (each outline has its own)"
     assert np.all(poses[:, :, 6] == np.arange(s)), "a hypothesis lacks a shape"
     assert not pf.simulator.overlapping(prior, angle).any()
     assert np.abs(prior.velocity).max() <= pf.config.prior_speed
@@ -457,12 +463,18 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
     assert len(kept) == (g - 1) * s
     after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
     jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
-    # In the set's own coordinates the jitter's covariance is h^2 times the identity.
+    # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
+    # the angle and spin, which each member draws on its own (so they do not co-vary with the
+    # shared centre of mass's jitter).
+    h = pf.config.roughening * g ** (-1.0 / 10.0)
+    own, shared = [2, 5], [0, 1, 3, 4]
+    expected = before.copy()
+    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
     whiten = np.linalg.inv(np.linalg.cholesky(before))
     relative = whiten @ jitter @ whiten.T
-    h = pf.config.roughening * g ** (-1.0 / 10.0)
+    target = whiten @ expected @ whiten.T
     measured = float(np.sqrt(np.mean(np.diag(relative))))
     assert abs(measured / h - 1.0) < 0.15, (
         f"roughening bandwidth {measured:.4f} per unit of the set's spread, Silverman's rule "
         f"gives {h:.4f} for {g} hypotheses")
-    assert np.abs(relative - h * h * np.eye(6)).max() < 0.5 * h * h, relative.round(4)
+    assert np.abs(relative - h * h * target).max() < 0.5 * h * h, relative.round(4)

@@ -97,7 +97,7 @@ def test_defaults(rig):
 
 
 @pytest.mark.parametrize("name, value, words", [
-    ("rate", 10.0, "'rate' must be a number with a decimal point in [50.0, 2000.0], got 10.0"),
+    ("rate", 10.0, "'rate' must be a number in [50.0, 2000.0], got 10.0"),
     ("stale_after", -1.0, "'stale_after' must be"),
     ("world_config", "/nonexistent/world.yaml", "cannot read world config"),
 ])
@@ -191,8 +191,7 @@ def test_an_unknown_output_is_refused(context):
 
 
 @pytest.mark.parametrize("executable, assignment, message", [
-    ("bat_controller", "rate:=10.0", "'rate' must be a number with a decimal point in "
-                                     "[50.0, 2000.0], got 10.0"),
+    ("bat_controller", "rate:=10.0", "'rate' must be a number in [50.0, 2000.0], got 10.0"),
     ("bat_controller", "output:=ros", "'output' must be one of"),
     ("planner", "strategy:=K", "unknown strategy 'K'"),
 ])
