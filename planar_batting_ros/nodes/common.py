@@ -108,6 +108,21 @@ def seeded_sequence(seed: int):
     return np.random.SeedSequence(None if seed == -1 else seed)
 
 
+SHUTDOWN_GRACE = 1.0  # [s] a take interrupted by a signal waits this long for the shutdown
+
+
+def _shut_down_within(seconds: float) -> bool:
+    """True once rclpy's context is shut down, waiting at most ``seconds`` for it."""
+    import time
+
+    deadline = time.monotonic() + seconds
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run(node_class, args=None) -> None:
     """Spin ``node_class()`` until Ctrl-C or an external shutdown; exit quietly.
 
@@ -126,10 +141,11 @@ def run(node_class, args=None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # A SIGTERM can shut the context down while the executor is taking a message; rclpy
-        # then raises from the take ("Unable to convert call argument"). After a shutdown
-        # that is the shutdown; before one it is a real error.
-        if rclpy.ok():
+        # A SIGINT or SIGTERM can shut the context down while the executor is taking a
+        # message; rclpy then raises from the take ("Unable to convert call argument"), at
+        # times a moment before the context reads as shut down (seen once in `make run`'s
+        # Ctrl-C test). After a shutdown that is the shutdown; before one it is a real error.
+        if not _shut_down_within(SHUTDOWN_GRACE):
             raise
     except SystemError as error:
         # Ctrl-C inside a compiled (numba) kernel, e.g. during a planner's decision, comes out
