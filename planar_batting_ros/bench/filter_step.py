@@ -72,6 +72,8 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE, restore)
 
     motion = track.motion(saved[2], stamp)
+    # The set holds count // 7 pose hypotheses of seven shapes: rates are per particle held.
+    count = len(saved[0])
     subset = min(loop_subset, count)
 
     # The particles are split up, and each repeat's copies made, before the clock starts: the
