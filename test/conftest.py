@@ -16,6 +16,8 @@ Fixtures
                      test fails if one was still alive.
     ``rclpy_node``   an rclpy node in a private context, for talking to the started processes;
                      ``spin_until(predicate, timeout)`` spins it until ``predicate()`` is true.
+    ``context``      a private, initialised rclpy Context (no signal handlers), shut down at
+                     teardown, for nodes built in-process (``Node(..., context=context)``).
 
 The session removes the Fast DDS ``/dev/shm`` files it created once everything has stopped.
 """
@@ -114,3 +116,18 @@ def rclpy_node(request):
         yield spinning
     finally:
         spinning.close()
+
+
+@pytest.fixture
+def context():
+    """A private rclpy context for in-process node tests, shut down at teardown."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()

@@ -5,11 +5,9 @@ import math
 import pytest
 import rclpy
 from planar_batting_msgs.msg import BatPlan
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -22,16 +20,6 @@ from planar_batting_ros.planning.plan import BatPlan as CorePlan
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LIMITS = BatConfig()
-
-
-@pytest.fixture
-def context():
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        context.try_shutdown()
 
 
 class Rig:

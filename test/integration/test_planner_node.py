@@ -6,11 +6,9 @@ import numpy as np
 import pytest
 import rclpy
 from planar_batting_msgs.msg import BatPlan, Belief, ParticleSet
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from planar_batting_ros.core.estimator import Belief as CoreBelief
@@ -20,16 +18,6 @@ from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.planner import Planner
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
-@pytest.fixture
-def context():
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        context.try_shutdown()
 
 
 class Graph:

@@ -2,28 +2,16 @@
 
 import pytest
 import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from planar_batting_ros.bag import BagReader
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes.recorder import Recorder
 from planar_batting_ros.nodes.replay import Replay, wait_entries
-
-
-@pytest.fixture
-def context():
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        yield context
-    finally:
-        context.try_shutdown()
 
 
 def spin_until(executor, predicate, timeout=20.0):
