@@ -13,6 +13,13 @@ stamp order, each as a list in the fixed camera order (``None`` for a missing re
 fused update does not depend on the order in which the readings arrived. A reading for a stamp
 at or before the last one released, or not after its own camera's newest, comes too late: it
 is counted, not used. Stamps are integer nanoseconds.
+
+With ``paced``, a set also waits for a *pacing* stream (:meth:`StampSynchronizer.pace`: the
+joint states, whose motion the fused update predicts through): it is released only once that
+stream has reached its stamp, or gone silent by the same rule as a camera. Without that wait the update
+would extrapolate the bat's motion whenever a joint state happened to arrive after the
+segments of its instant, so the belief would depend on the arrival order of two topics, and a
+replay of a recorded run would not reproduce its beliefs.
 """
 
 from __future__ import annotations
@@ -30,11 +37,13 @@ class StampSynchronizer:
     ----------
     count : number of cameras (readings are indexed 0 .. count - 1)
     silence : seconds without a reading after which a camera counts as silent [s]
+    paced : whether sets also wait for the pacing stream (:meth:`pace`)
     """
 
-    def __init__(self, count: int, silence: float):
+    def __init__(self, count: int, silence: float, paced: bool = False):
         self.count = count
         self.silence = silence
+        self.paced = paced
         self.late_count = 0
         self.reset()
 
@@ -44,18 +53,29 @@ class StampSynchronizer:
         self._released_ns = NEVER
         self._latest = [NEVER] * self.count
         self._heard = [-math.inf] * self.count
+        self._paced_ns = NEVER
+        self._pace_heard = -math.inf
 
     def add(self, camera: int, stamp_ns: int, reading, now: float) -> list[tuple[int, list]]:
         """Take camera ``camera``'s reading stamped ``stamp_ns``, received at ``now`` [s];
         return the sets now released, oldest first, as ``(stamp_ns, readings)``."""
-        # A camera not heard from yet has been silent since the first reading of any.
+        # A stream not heard from yet has been silent since the first reading of any.
         self._heard = [now if heard == -math.inf else heard for heard in self._heard]
+        if self._pace_heard == -math.inf:
+            self._pace_heard = now
         self._heard[camera] = now
         if stamp_ns <= max(self._released_ns, self._latest[camera]):
             self.late_count += 1
             return []
         self._pending.setdefault(stamp_ns, [None] * self.count)[camera] = reading
         self._latest[camera] = max(self._latest[camera], stamp_ns)
+        return self.expire(now)
+
+    def pace(self, stamp_ns: int, now: float) -> list[tuple[int, list]]:
+        """The pacing stream reached ``stamp_ns`` at ``now`` [s]; return the sets now
+        released, oldest first."""
+        self._paced_ns = max(self._paced_ns, stamp_ns)
+        self._pace_heard = now
         return self.expire(now)
 
     def expire(self, now: float) -> list[tuple[int, list]]:
@@ -70,6 +90,9 @@ class StampSynchronizer:
         return released
 
     def _ready(self, stamp_ns: int, now: float) -> bool:
+        if (self.paced and self._paced_ns < stamp_ns
+                and now - self._pace_heard <= self.silence):
+            return False
         return all(reading is not None or latest > stamp_ns or now - heard > self.silence
                    for reading, latest, heard in zip(self._pending[stamp_ns], self._latest,
                                                      self._heard))

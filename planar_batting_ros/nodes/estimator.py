@@ -8,7 +8,10 @@ every camera's segment with that camera's model, and summarised. The segments ar
 stamp (:class:`~planar_batting_ros.core.stamp_sync.StampSynchronizer`): a stamp is fused as soon
 as every camera's segment of it is in, or the cameras missing from it have moved past it or
 gone silent (no segment for ``camera_silence`` seconds of wall time); a camera that stops
-costs its information and that latency. When sim time jumps back
+costs its information and that latency. A stamp also waits until a joint state of it or later
+is in (or the joint states have been silent as long), so that the update never extrapolates
+the bat's motion: the belief is then a function of the messages alone, and a replay of a run's
+segments and joint states with its seed reproduces the run's beliefs exactly. When sim time jumps back
 (world_sim restarted, a looping replay) by more than ``JUMP_BACK`` the filter, the bat's track
 and the pending segments start afresh, as tf2 buffers do. Per update it publishes, stamped
 with the segments' stamp:
@@ -103,8 +106,9 @@ class Estimator(Node):
         self.pose_array_period = 1.0 / rate
         self.next_pose_array = -float("inf")
         silence = declare(self, "camera_silence", 0.25,
-                          "wall seconds without a segment after which a camera counts as "
-                          "stopped and stamps are fused without it [s]", low=0.001,
+                          "wall seconds without a message after which a camera (or the "
+                          "joint states) counts as stopped and stamps are fused without it "
+                          "[s]", low=0.001,
                           high=60.0, read_only=True)
         config = declare_estimator_parameters(self)
         world = load_world_config(path)
@@ -116,7 +120,7 @@ class Estimator(Node):
         self.simulator = Simulator(world, ShapeCatalog(density=world.density))
         self.seeds = seeded_sequence(config.random_seed)
         self.cameras = [camera.name for camera in world.cameras]
-        self.sync = StampSynchronizer(len(self.cameras), silence)
+        self.sync = StampSynchronizer(len(self.cameras), silence, paced=True)
         self._start_afresh()
         self.latencies: list[float] = []
         self.particles_pub = self.create_publisher(ParticleSet, "estimator/particles",
@@ -162,6 +166,9 @@ class Estimator(Node):
             stamp = conversions.to_seconds(msg.header.stamp)
             self._saw("joint_states", stamp)
             self.track.add(stamp, *joint)
+            stamp_ns = msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec
+            for released in self.sync.pace(stamp_ns, time.monotonic()):
+                self._update(*released)
 
     def _on_segment(self, camera: int, msg: CameraSegment) -> None:
         self._saw(self.cameras[camera], conversions.to_seconds(msg.header.stamp))

@@ -65,3 +65,46 @@ def test_a_camera_that_moved_past_a_stamp_releases_it():
     sync.add(0, 0, "a0", now=0.0)
     assert sync.add(1, FRAME, "b1", now=0.0) == [(0, ["a0", None])]
     assert sync.add(0, FRAME, "a1", now=0.0) == [(FRAME, ["a1", "b1"])]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 3), st.integers(1, 20), st.integers(0, 2**32 - 1))
+def test_a_paced_set_waits_for_the_pacing_stream_whatever_the_order(cameras, frames, seed):
+    """Joint states (the pacing stream, twice per frame) interleaved at random with the
+    cameras' readings: every set is released only once the joints have reached its stamp,
+    and the released sets are those of an unpaced synchronizer."""
+    rng = np.random.default_rng(seed)
+    readings = arrivals(frames, cameras, rng, drop=set())
+    joints = [(None, k * FRAME // 2, None) for k in range(2 * frames)]
+    merged, r, j = [], 0, 0
+    while r < len(readings) or j < len(joints):
+        if j == len(joints) or (r < len(readings) and rng.random() < 0.5):
+            merged.append(readings[r])
+            r += 1
+        else:
+            merged.append(joints[j])
+            j += 1
+    paced, unpaced = StampSynchronizer(cameras, 1.0, paced=True), StampSynchronizer(cameras, 1.0)
+    released, reference = [], []
+    paced_to = -1
+    for camera, stamp, reading in merged:
+        if camera is None:
+            paced_to = stamp
+            out = paced.pace(stamp, now=0.0)
+        else:
+            out = paced.add(camera, stamp, reading, now=0.0)
+            reference += unpaced.add(camera, stamp, reading, now=0.0)
+        assert all(s <= paced_to for s, _ in out)
+        released += out
+    assert released == reference
+
+
+def test_a_silent_pacing_stream_costs_latency_not_sets():
+    sync = StampSynchronizer(1, silence=0.25, paced=True)
+    assert sync.pace(0, now=0.0) == []
+    assert sync.add(0, 0, "a0", now=0.0) == [(0, ["a0"])]
+    assert sync.add(0, FRAME, "a1", now=0.02) == []  # the joints have not reached it yet
+    assert sync.pace(FRAME, now=0.03) == [(FRAME, ["a1"])]
+    assert sync.add(0, 2 * FRAME, "a2", now=0.04) == []
+    assert sync.expire(now=0.2) == []
+    assert sync.expire(now=0.3) == [(2 * FRAME, ["a2"])]  # the joints stopped: given up

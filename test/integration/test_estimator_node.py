@@ -98,9 +98,12 @@ def flight_segments(frames):
     return out
 
 
-def publish_joints(g, until):
-    for k in range(int(until / 0.005) + 1):
-        g.joints.publish(conversions.joint_state(0.1 * math.sin(k * 0.005), 0.1, 0.005 * k))
+def publish_joints(g, until, since=0.0):
+    """The bat swinging (stamps in [since, until], every 5 ms)."""
+    for k in range(math.ceil(since / 0.005 - 1e-9), int(until / 0.005 + 1e-9) + 1):
+        t = 0.005 * k
+        g.joints.publish(conversions.joint_state(0.4 + 0.3 * math.sin(2 * t),
+                                                 0.6 * math.cos(2 * t), t))
 
 
 def test_segments_in_beliefs_out_bad_ones_counted(graph):
@@ -156,6 +159,26 @@ def test_the_belief_does_not_depend_on_the_order_segments_arrive_in(graph):
     alone = run_segments(graph(), frames, lambda k: CAMERAS[:1], len(frames) - 1)
     assert [a[0] for a in alone] == [f[0] for f in forwards[:-1]]
     assert alone != forwards[:-1]
+
+
+def test_the_belief_waits_for_the_joint_states_of_its_instant(graph):
+    """Segments that come before the joint states of their instant are fused once those are
+    in: the beliefs are those of joint states that came first (the bat is never
+    extrapolated, so a replay gives the run's beliefs whatever the arrival order)."""
+    frames = flight_segments(10)
+    first = run_segments(graph(), frames, lambda k: CAMERAS)
+    g = graph()
+    for k, (t, readings) in enumerate(frames):
+        for name in CAMERAS:
+            g.segments[name].publish(conversions.camera_segment(readings[name], t, 0.01,
+                                                                name))
+        g.spin_until(lambda: False, timeout=0.05)  # the segments are taken first
+        publish_joints(g, t, since=frames[k - 1][0] + 1e-3 if k else 0.0)
+    publish_joints(g, frames[-1][0] + 0.05, since=frames[-1][0] + 1e-3)
+    assert g.spin_until(lambda: len(g.beliefs) >= len(frames))
+    late = [(conversions.to_seconds(b.header.stamp), b.best.x, b.best.y, b.entropy,
+             tuple(b.shape_probability)) for b in g.beliefs]
+    assert late == first
 
 
 def test_a_camera_that_goes_silent_costs_latency_not_beliefs(graph):
