@@ -16,10 +16,10 @@ is counted, not used. Stamps are integer nanoseconds.
 
 With ``paced``, a set also waits for a *pacing* stream (:meth:`StampSynchronizer.pace`: the
 joint states, whose motion the fused update predicts through): it is released only once that
-stream has reached its stamp, or gone silent by the same rule as a camera. Without that wait the update
-would extrapolate the bat's motion whenever a joint state happened to arrive after the
-segments of its instant, so the belief would depend on the arrival order of two topics, and a
-replay of a recorded run would not reproduce its beliefs.
+stream has reached its stamp, or gone silent by the same rule as a camera. Without that wait
+the update would extrapolate the bat's motion whenever a joint state happened to arrive after
+the segments of its instant, so the belief would depend on the arrival order of two topics,
+and a replay of a recorded run would not reproduce its beliefs.
 """
 
 from __future__ import annotations

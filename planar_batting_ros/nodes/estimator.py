@@ -11,10 +11,10 @@ gone silent (no segment for ``camera_silence`` seconds of wall time); a camera t
 costs its information and that latency. A stamp also waits until a joint state of it or later
 is in (or the joint states have been silent as long), so that the update never extrapolates
 the bat's motion: the belief is then a function of the messages alone, and a replay of a run's
-segments and joint states with its seed reproduces the run's beliefs exactly. When sim time jumps back
-(world_sim restarted, a looping replay) by more than ``JUMP_BACK`` the filter, the bat's track
-and the pending segments start afresh, as tf2 buffers do. Per update it publishes, stamped
-with the segments' stamp:
+segments and joint states with its seed reproduces the run's beliefs exactly. When sim time
+jumps back (world_sim restarted, a looping replay) by more than ``JUMP_BACK`` the filter, the
+bat's track and the pending segments start afresh, as tf2 buffers do. Per update it
+publishes, stamped with the segments' stamp:
 
 - ``estimator/particles`` (ParticleSet, every particle) and ``estimator/particle_poses``
   (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, SimulatedRig
@@ -48,6 +49,8 @@ def bat_known_serves(serves: int, seed: int = 0):
     return np.array(closest), np.array(expected)
 
 
+# Some 25 s on an idle machine, minutes on a loaded one: the limit is for hangs, not for load.
+@pytest.mark.timeout(900)
 def test_best_particle_batting_of_known_serves():
     """Measured (seed 0, the default world, 8 serves): the plans' rollouts put the centre of
     mass within 0.1 m of the goal in 6 of 8 serves (planned closest 0.15, 0.019, 0.048, 0.518,
