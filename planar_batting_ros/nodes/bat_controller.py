@@ -18,7 +18,10 @@ is taken and again every half horizon, so that a new one always replaces the old
 runs out.
 
 Before the first ``joint_states`` message it publishes nothing: there is no state to hold. A
-plan that arrives before it waits for it.
+plan that arrives before it waits for it. When sim time jumps back (the joint states' stamps,
+:class:`~planar_batting_ros.nodes.common.TimeJumps`) the plan is dropped and the bat holds
+until the next plan; a plan stamped more than ``JUMP_BACK`` after the node's clock was made
+before the jump, and is refused.
 
 QoS: plans, commands and trajectories are events (``EVENT_QOS``), joint states a sensor stream.
 """
@@ -37,7 +40,9 @@ from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
     EVENT_QOS,
+    JUMP_BACK,
     SENSOR_QOS,
+    TimeJumps,
     declare,
     default_config_path,
     run,
@@ -85,6 +90,7 @@ class BatController(Node):
             self.trajectory_pub = self.create_publisher(JointTrajectory, "bat/joint_trajectory",
                                                         EVENT_QOS)
         self.next_trajectory = None  # when the next trajectory is due [s]; None: at once
+        self.jumps = TimeJumps()
         self.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, EVENT_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         # On the node's clock: with use_sim_time it fires on /clock's time.
@@ -99,6 +105,13 @@ class BatController(Node):
         joint = conversions.bat_joint(msg)
         if joint is None:
             return
+        stamp = conversions.to_seconds(msg.header.stamp)
+        newest = self.jumps.newest.get("joint_states", -float("inf"))
+        if self.jumps.went_back("joint_states", stamp):
+            self.get_logger().warning(f"bat_controller: sim time went back from {newest:.3f} s "
+                                      f"to {stamp:.3f} s: dropping the plan, holding")
+            self.core.reset()
+            self.pending_plan, self.next_trajectory = None, None
         self.joint = joint
         if self.pending_plan is not None:
             plan, self.pending_plan = self.pending_plan, None
@@ -113,7 +126,14 @@ class BatController(Node):
         self._take(plan)
 
     def _take(self, plan) -> None:
-        warning = self.core.set_plan(plan, self._now(), *self.joint)
+        now = self._now()
+        if plan.stamp > now + JUMP_BACK:
+            self.plans_refused += 1
+            self.get_logger().warning(f"bat_controller: ignored a plan made at {plan.stamp:.3f} "
+                                      f"s, after the clock's {now:.3f} s (before sim time went "
+                                      f"back)")
+            return
+        warning = self.core.set_plan(plan, now, *self.joint)
         if warning is not None:
             self.plans_refused += warning.startswith("refused")
             self.get_logger().warning(f"bat_controller: {warning}")

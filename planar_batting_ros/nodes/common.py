@@ -108,6 +108,29 @@ def seeded_sequence(seed: int):
     return np.random.SeedSequence(None if seed == -1 else seed)
 
 
+# A stamp this far before its stream's newest means sim time went back, not a late message [s].
+JUMP_BACK = 0.5
+
+
+class TimeJumps:
+    """Sim time going back (world_sim restarted, a looping replay, an arm driver rebooting),
+    seen in the stamps of a node's input streams: each stream arrives in order, but one may lag
+    the others by seconds on a loaded machine, so each is compared with its own newest stamp.
+    A node that sees a jump starts afresh what depends on time, as tf2 buffers do."""
+
+    def __init__(self):
+        self.newest: dict[str, float] = {}
+
+    def went_back(self, stream: str, stamp: float) -> bool:
+        """Whether ``stamp`` [s] is more than ``JUMP_BACK`` before ``stream``'s newest; on a
+        jump every stream is forgotten (they all start again)."""
+        back = stamp < self.newest.get(stream, -float("inf")) - JUMP_BACK
+        if back:
+            self.newest.clear()
+        self.newest[stream] = max(self.newest.get(stream, -float("inf")), stamp)
+        return back
+
+
 SHUTDOWN_GRACE = 1.0  # [s] a take interrupted by a signal waits this long for the shutdown
 
 

@@ -12,7 +12,7 @@ costs its information and that latency. A stamp also waits until a joint state o
 is in (or the joint states have been silent as long), so that the update never extrapolates
 the bat's motion: the belief is then a function of the messages alone, and a replay of a run's
 segments and joint states with its seed reproduces the run's beliefs exactly. When sim time
-jumps back (world_sim restarted, a looping replay) by more than ``JUMP_BACK`` the filter, the
+jumps back (world_sim restarted, a looping replay) by more than ``common.JUMP_BACK`` the filter, the
 bat's track and the pending segments start afresh, as tf2 buffers do. Per update it
 publishes, stamped with the segments' stamp:
 
@@ -56,6 +56,7 @@ from planar_batting_ros.nodes import conversions, markers
 from planar_batting_ros.nodes.camera import segment_topic
 from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
+    TimeJumps,
     declare,
     default_config_path,
     run,
@@ -63,8 +64,6 @@ from planar_batting_ros.nodes.common import (
 )
 
 STRUCTURAL = {"particle_count", "max_prediction_step", "random_seed"}
-# A stamp this far before the newest one seen means sim time went back, not a late message [s].
-JUMP_BACK = 0.5
 DESCRIPTIONS = {
     "resampling": "resampling scheme: systematic or multinomial",
     "roughening_floor": "roughening floors: x, y [m], phi [rad], vx, vy [m/s], omega [rad/s]",
@@ -121,6 +120,7 @@ class Estimator(Node):
         self.seeds = seeded_sequence(config.random_seed)
         self.cameras = [camera.name for camera in world.cameras]
         self.sync = StampSynchronizer(len(self.cameras), silence, paced=True)
+        self.jumps = TimeJumps()
         self._start_afresh()
         self.latencies: list[float] = []
         self.particles_pub = self.create_publisher(ParticleSet, "estimator/particles",
@@ -147,18 +147,15 @@ class Estimator(Node):
         self.filter = ParticleFilter(self.config, self.world, self.simulator, rng)
         self.track = JointTrack()
         self.sync.reset()
-        self.newest: dict[str, float] = {}
 
     def _saw(self, stream: str, stamp: float) -> None:
         """Start afresh if ``stamp`` says sim time went back in ``stream`` (the joint states or
-        one camera's segments: each arrives in order, but one may lag the others by seconds on
-        a loaded machine); remember each stream's newest stamp."""
-        newest = self.newest.get(stream, -float("inf"))
-        if stamp < newest - JUMP_BACK:
+        one camera's segments)."""
+        newest = self.jumps.newest.get(stream, -float("inf"))
+        if self.jumps.went_back(stream, stamp):
             self.get_logger().warning(f"sim time went back from {newest:.3f} s to "
                                       f"{stamp:.3f} s ({stream}): starting the filter afresh")
             self._start_afresh()
-        self.newest[stream] = max(self.newest.get(stream, -float("inf")), stamp)
 
     def _on_joint(self, msg: JointState) -> None:
         joint = conversions.bat_joint(msg)

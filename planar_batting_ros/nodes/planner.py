@@ -13,7 +13,11 @@ stale ones. A strike decided too late (its strike time already past on the node'
 decision is done: a long decision near the contact) is not published, with a warning: the bat
 controller would refuse it and hold, while the plan it follows is still the best one it has.
 A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
-publishes its one sinusoid at its first joint state and needs no estimator.
+publishes its one sinusoid at its first joint state and needs no estimator. When sim time
+jumps back (world_sim restarted, a looping replay; :class:`~planar_batting_ros.nodes.common.
+TimeJumps` on the stamps of its inputs) the planner forgets its plan, its cycle and the
+messages waiting to be paired, and starts again as at start-up; a decision still running for
+the old time is not published.
 
 Parameters: ``strategy``, ``world_config``, ``random_seed``, and every field of
 :class:`~planar_batting_ros.planning.planner.PlannerConfig` (validated by it at start-up).
@@ -40,6 +44,7 @@ from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.common import (
     EVENT_QOS,
     SENSOR_QOS,
+    TimeJumps,
     declare,
     default_config_path,
     run,
@@ -100,7 +105,10 @@ class Planner(Node):
         self.planning_times: list[float] = []
         self._core_lock = threading.Lock()  # the core planner is used by one thread at a time
         self._newest_lock = threading.Lock()
-        self._newest = None  # (stamp, Belief, ParticleSet) waiting for the decision thread
+        self._newest = None  # (era, stamp, Belief, ParticleSet) waiting for the decision thread
+        self.jumps = TimeJumps()
+        self.era = 0  # how many times sim time went back
+        self._core_era = 0  # the era the core's plan belongs to
         self._wake, self._stop = threading.Event(), threading.Event()
         self._failure: Exception | None = None
         self._decider = threading.Thread(target=self._decide_loop, name="planner decisions",
@@ -117,25 +125,55 @@ class Planner(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _saw(self, stream: str, stamp: float) -> None:
+        """Start again if ``stamp`` says sim time went back in ``stream``: a new era, the
+        unpaired messages dropped; the core is reset at its next use (a decision may hold it
+        for seconds, and the executor must not wait for that)."""
+        newest = self.jumps.newest.get(stream, -float("inf"))
+        if not self.jumps.went_back(stream, stamp):
+            return
+        self.get_logger().warning(f"planner: sim time went back from {newest:.3f} s to "
+                                  f"{stamp:.3f} s ({stream}): starting again")
+        with self._newest_lock:
+            self.era += 1
+            self.beliefs.clear()
+            self.particle_sets.clear()
+            self._newest = None
+
+    def _core_of(self, era: int) -> bool:
+        """With the core lock held: bring the core to the current era (reset after a jump);
+        whether ``era`` is the current one."""
+        if self._core_era != self.era:
+            self._core_era = self.era
+            self.core.reset()
+            self.published = self.late = None
+        return era == self.era
+
     def _on_joint(self, msg: JointState) -> None:
         joint = conversions.bat_joint(msg)
         if joint is None:
             return
+        now = conversions.to_seconds(msg.header.stamp)
+        self._saw("joint_states", now)
         self.joint = joint
-        if self.published is None:
+        if (self.published is None or self._core_era != self.era) and \
+                self._core_lock.acquire(blocking=False):  # else a decision runs: next time
             # Open loop: the one sinusoid; closed loop: HOLD until the first belief.
-            now = conversions.to_seconds(msg.header.stamp)
-            with self._core_lock:
-                if self.published is None:
+            try:
+                if self._core_of(self.era) and self.published is None:
                     self._publish(self.core.decide(None, None, None, joint, now), now)
+            finally:
+                self._core_lock.release()
 
     def _on_belief(self, msg: Belief) -> None:
         stamp = conversions.to_seconds(msg.header.stamp)
+        self._saw("estimator/belief", stamp)
         self.beliefs[stamp] = msg
         self._decide_if_paired(stamp)
 
     def _on_particles(self, msg: ParticleSet) -> None:
         stamp = conversions.to_seconds(msg.header.stamp)
+        self._saw("estimator/particles", stamp)
         self.particle_sets[stamp] = msg
         self._decide_if_paired(stamp)
 
@@ -143,9 +181,9 @@ class Planner(Node):
         self._forget_before(stamp - PAIRING_WINDOW)
         if stamp not in self.beliefs or stamp not in self.particle_sets:
             return
-        paired = (stamp, self.beliefs.pop(stamp), self.particle_sets.pop(stamp))
         with self._newest_lock:
-            if self._newest is None or self._newest[0] < stamp:
+            paired = (self.era, stamp, self.beliefs.pop(stamp), self.particle_sets.pop(stamp))
+            if self._newest is None or self._newest[1] < stamp:
                 self._newest = paired
         self._wake.set()
 
@@ -165,7 +203,8 @@ class Planner(Node):
             self._failure = error
             self.context.try_shutdown()
 
-    def _decide(self, stamp: float, belief_msg: Belief, particle_msg: ParticleSet) -> None:
+    def _decide(self, era: int, stamp: float, belief_msg: Belief,
+                particle_msg: ParticleSet) -> None:
         joint = self.joint
         if joint is None or not self.core.needs_filter:
             return
@@ -173,10 +212,13 @@ class Planner(Node):
         if len(weights) == 0:
             return
         with self._core_lock:
+            if not self._core_of(era):
+                return  # paired before sim time went back
             plan = self.core.decide(conversions.belief_summary(belief_msg),
                                     BodyState.from_matrix(rows), weights / weights.sum(),
                                     joint, stamp)
-            self._publish(plan, stamp)
+            if era == self.era:  # else sim time went back while it was decided
+                self._publish(plan, stamp)
 
     def _forget_before(self, stamp: float) -> None:
         """Drop unpaired messages stamped before ``stamp`` (their partner was lost)."""

@@ -182,6 +182,11 @@ class BatController:
                             f"{now:.3f} s; striking the nearest reachable {reached_angle:.4f} "
                             f"rad, {reached_rate:.4f} rad/s instead")
 
+    def reset(self) -> None:
+        """Forget the plan (sim time went back: its times are of another run); the next
+        command holds the measured state, braking."""
+        self.plan, self.warning, self._trajectory = None, None, None
+
     # ------------------------------------------------------------------------- commands
     def command(self, now: float, theta: float, rate: float) -> tuple[float, float]:
         """The setpoint ``(theta, rate)`` [rad, rad/s] for the period starting at ``now`` [s]."""

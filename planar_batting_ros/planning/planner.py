@@ -144,6 +144,13 @@ class Planner:
         self.last_strike = None  # the last StrikeDecision
         self._replanned = False
 
+    def reset(self) -> None:
+        """Forget the plan and the cycle (sim time went back): the next decision starts the
+        cycle again, as at start-up."""
+        self.plan = None
+        self.phase = INFORMATION
+        self._replanned = False
+
     @property
     def needs_filter(self) -> bool:
         return self.strategy.closed_loop

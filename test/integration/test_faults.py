@@ -3,8 +3,9 @@
 - The estimator killed (SIGKILL) mid-run and started again: the graph tracks again (a belief's
   mean within 0.1 m of the true position within 5 s of sim time after the new estimator is
   up), and while there is no belief the planner publishes no strike.
-- world_sim stopped and started again (sim time jumps back to 0): the camera and the estimator
-  start afresh, and beliefs of the new run come within 2 s of its sim time.
+- world_sim stopped and started again (sim time jumps back to 0): the camera, the estimator,
+  the planner and the bat controller start afresh: beliefs, plans and setpoints of the new run
+  come within 2 s of its sim time.
 
 What flows, not how fast: sim time runs at a reduced real-time factor, deadlines are generous.
 """
@@ -58,6 +59,7 @@ class Watch:
         self.truth_stamps = []
         self.beliefs = []  # (era, Belief)
         self.plans = []  # (newest truth stamp when it came [s], BatPlan)
+        self.plan_eras = []  # the era each plan came in
         self.segments = []
         self.commands = []
         self.era = 0
@@ -65,11 +67,14 @@ class Watch:
         node.create_subscription(ObjectState, "world/object_state", self._on_truth, DEEP)
         node.create_subscription(Belief, "estimator/belief",
                                  lambda m: self.beliefs.append((self.era, m)), DEEP)
-        node.create_subscription(BatPlan, "planner/bat_plan",
-                                 lambda m: self.plans.append((self.now(), m)), DEEP)
+        node.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, DEEP)
         for camera in CAMERAS:
             node.create_subscription(CameraSegment, segment_topic(camera),
                                      lambda m: self.segments.append((self.era, m)), DEEP)
+
+    def _on_plan(self, msg):
+        self.plans.append((self.now(), msg))
+        self.plan_eras.append(self.era)
 
     def _on_truth(self, msg):
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -173,15 +178,20 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
 
 
 @pytest.mark.timeout(900)
-def test_world_sim_restarted_the_camera_and_estimator_start_afresh(ros_graph, rclpy_node):
+def test_world_sim_restarted_the_graph_starts_afresh(ros_graph, rclpy_node):
     rate = 0.5
     watch = Watch(rclpy_node)
     ros_graph.start_executable("estimator", _estimator_args())
     _start_cameras(ros_graph)
-    ros_graph.wait_for_nodes(["estimator"] + [f"camera_{c}" for c in CAMERAS], timeout=180)
+    ros_graph.start_executable("planner", [
+        "--ros-args", *SIM, "-p", "strategy:=C", "-p", "lookahead:=1.0"])
+    ros_graph.start_executable("bat_controller", ["--ros-args", *SIM])
+    ros_graph.wait_for_nodes(["estimator", "planner", "bat_controller"]
+                             + [f"camera_{c}" for c in CAMERAS], timeout=180)
     _wait_for_readers(rclpy_node, ros_graph, {
-        "estimator/belief": 1, **{segment_topic(c): 2 for c in CAMERAS}})
-    readers = [f"world/object_state={len(CAMERAS) + 1}", "joint_states=1"]
+        "estimator/belief": 2, "estimator/particles": 1, "planner/bat_plan": 2,
+        **{segment_topic(c): 2 for c in CAMERAS}})
+    readers = [f"world/object_state={len(CAMERAS) + 1}", "joint_states=3"]
     _start_world(ros_graph, rate, readers)
     watch.spin_until(lambda: watch.now() >= 5.0, 180 + 5.0 / rate, ros_graph)
     assert ros_graph.stop(["world_sim"]) == {"world_sim": 0}, ros_graph.report()
@@ -205,5 +215,16 @@ def test_world_sim_restarted_the_camera_and_estimator_start_afresh(ros_graph, rc
     assert again and min(again) <= 2.0, (f"beliefs after the restart from {again[:1]} s\n"
                                          f"{ros_graph.report()}")
     assert again == sorted(again) and max(again) >= 3.0  # and they keep coming
+    # The planner starts its cycle again (a plan of the new run's time within 2 s), and the
+    # controller commands on the new time (its timer fires again after the jump).
+    plans = [conversions.to_seconds(p.header.stamp) for (_, p), era in
+             zip(watch.plans, watch.plan_eras) if era == 1]
+    plans = [t for t in plans if t < first_run_end - 0.5]
+    assert plans and min(plans) <= 2.0, (f"plans after the restart: {plans[:5]}\n"
+                                         f"{ros_graph.report()}")
+    commands = [conversions.to_seconds(c.header.stamp) for c in watch.commands]
+    jump = next(k for k in range(1, len(commands)) if commands[k] < commands[k - 1] - 0.5)
+    assert commands[jump] <= 2.0 and max(commands[jump:]) >= 3.0, commands[jump:jump + 5]
     print(f"\nfirst run to {first_run_end:.2f} s ({len(first)} beliefs); after the restart "
-          f"segments from {min(segments):.2f} s, {len(again)} beliefs from {min(again):.2f} s")
+          f"segments from {min(segments):.2f} s, {len(again)} beliefs from {min(again):.2f} s, "
+          f"plans from {min(plans):.2f} s, setpoints from {commands[jump]:.2f} s")
