@@ -140,14 +140,21 @@ def prepare_output(path: Path) -> None:
 class TrialObserver:
     """A node in this process that feeds a :class:`TrialTally` (its executor in a thread)."""
 
-    def __init__(self, domain_id: int, namespace: str, tally: TrialTally):
+    def __init__(self, domain_id: int, namespace: str, tally: TrialTally, cameras=()):
         import rclpy
-        from planar_batting_msgs.msg import BatPlan, Belief, ObjectState, WorldEvent
+        from planar_batting_msgs.msg import (
+            BatPlan,
+            Belief,
+            CameraSegment,
+            ObjectState,
+            WorldEvent,
+        )
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
+        from planar_batting_ros.nodes.camera import segment_topic
         from planar_batting_ros.nodes.common import CLOCK_QOS, EVENT_QOS
 
         # The summary wants every message: a deep history, so a busy machine that delays this
@@ -175,8 +182,14 @@ class TrialObserver:
             stamp_ns(m.header.stamp), m.mean.x, m.mean.y), deep)
         modes = {BatPlan.MODE_HOLD: "HOLD", BatPlan.MODE_SINUSOID: "SINUSOID",
                  BatPlan.MODE_STRIKE: "STRIKE"}
-        node.create_subscription(BatPlan, "planner/bat_plan", lambda m: tally.on_plan(
-            modes.get(m.mode, str(m.mode))), deep)
+        node.create_subscription(BatPlan, "planner/bat_plan", lambda m, info: tally.on_plan(
+            modes.get(m.mode, str(m.mode)), stamp_ns(m.header.stamp),
+            info["source_timestamp"] / NANOSECONDS), deep)
+        for camera in cameras:
+            node.create_subscription(CameraSegment, segment_topic(camera), lambda m, info:
+                                     tally.on_segment(stamp_ns(m.header.stamp),
+                                                      info["source_timestamp"] / NANOSECONDS),
+                                     deep)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
         self.thread = threading.Thread(target=self._spin, name="run observer", daemon=True)
@@ -399,7 +412,8 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
     problem, status = None, 0
     wall_start = time.monotonic()
     with sigterm_as_interrupt(), launching.ProcessGraph(env, log_dir=output / "logs") as graph:
-        observer = TrialObserver(int(env["ROS_DOMAIN_ID"]), trial.namespace, tally)
+        observer = TrialObserver(int(env["ROS_DOMAIN_ID"]), trial.namespace, tally,
+                                 [camera.name for camera in trial.world.cameras])
         try:
             run_trial(graph, trial.processes, observer, duration, trial.wait_entries,
                       startup_timeout)

@@ -7,6 +7,10 @@ and the estimator's beliefs. The estimator's error is the distance between a bel
 position and the true centre of mass at the belief's stamp, which is the stamp of the object
 state its camera frames imaged (README, Time): matched exactly, by stamp, and only while an
 object is in play.
+The camera-to-plan latency of a plan decided on a belief is the wall time from the last
+camera segment of the belief's stamp leaving its camera to the plan leaving the planner (both
+the DDS source timestamps, one machine's clock): what the graph adds between an exposure and
+the bat's next instruction. Plans not decided on a belief (HOLD, open-loop sinusoids) have none.
 It imports nothing of ROS, so it is tested without a graph.
 """
 
@@ -19,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 ERROR_WINDOW = 10.0  # [s of sim time] rows of the estimator's error table
+SEGMENTS_KEPT = 1000  # stamps of camera segments remembered for the latency of later plans
 NANOSECONDS = 1_000_000_000
 
 
@@ -33,6 +38,8 @@ class TrialTally:
     truth: dict = field(default_factory=dict)  # {stamp [ns]: (x, y)} while in play
     beliefs: list = field(default_factory=list)  # [(stamp [ns], x, y)] of belief means
     plans: Counter = field(default_factory=Counter)  # {mode name: plans published}
+    segments_sent: dict = field(default_factory=dict)  # {stamp [ns]: latest sent [s, wall]}
+    plan_latencies: list = field(default_factory=list)  # camera-to-plan [s, wall]
 
     def on_clock(self, seconds: float) -> None:
         self.sim_time = max(self.sim_time, seconds)
@@ -42,8 +49,20 @@ class TrialTally:
         if kind == "goal_pass" and detail.startswith("delta="):
             self.goal_passes[detail.removeprefix("delta=")] += 1
 
-    def on_plan(self, mode: str) -> None:
+    def on_segment(self, stamp_ns: int, sent: float) -> None:
+        """A camera segment stamped ``stamp_ns`` left its camera at ``sent`` [s]."""
+        self.segments_sent[stamp_ns] = max(sent, self.segments_sent.get(stamp_ns, -math.inf))
+        if len(self.segments_sent) > SEGMENTS_KEPT:
+            del self.segments_sent[next(iter(self.segments_sent))]
+
+    def on_plan(self, mode: str, stamp_ns: int | None = None, sent: float | None = None
+                ) -> None:
+        """A plan of ``mode``, stamped ``stamp_ns`` (its belief's), left the planner at
+        ``sent`` [s]."""
         self.plans[mode] += 1
+        exposed = self.segments_sent.get(stamp_ns)
+        if exposed is not None and sent is not None:
+            self.plan_latencies.append(sent - exposed)
 
     def on_truth(self, stamp_ns: int, x: float, y: float, in_play: bool) -> None:
         if in_play:
@@ -99,6 +118,10 @@ def summary_lines(tally: TrialTally, duration: float, frames: int | None = None)
     if tally.plans:
         modes = ", ".join(f"{mode} {count}" for mode, count in sorted(tally.plans.items()))
         lines.append(f"planner: {sum(tally.plans.values())} plans ({modes})")
+    if tally.plan_latencies:
+        ms = 1e3 * np.asarray(tally.plan_latencies)
+        lines.append(f"camera-to-plan latency: p50 {np.median(ms):.0f} ms, p95 "
+                     f"{np.percentile(ms, 95):.0f} ms over {ms.size} plans decided on beliefs")
     stamps, errors = tally.errors()
     of_frames = f" for {frames} camera frames" if frames is not None else ""
     lines.append(f"estimator: {len(tally.beliefs)} beliefs{of_frames}, {errors.size} scored "

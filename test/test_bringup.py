@@ -148,6 +148,19 @@ def test_the_tally_counts_events_and_scores_beliefs_at_their_stamps():
     assert any(line.strip().startswith("10-15") for line in lines)
 
 
+def test_camera_to_plan_latency_runs_from_the_stamps_last_segment_to_the_plan():
+    tally = TrialTally(deltas=(0.1,))
+    tally.on_plan("HOLD", 0, 1.0)  # no segment of its stamp: no latency
+    for k in range(1, 6):  # two cameras per stamp, the second 2 ms after the first
+        tally.on_segment(k * 10**7, 100.0 + k)
+        tally.on_segment(k * 10**7, 100.002 + k)
+    tally.on_plan("SINUSOID", 3 * 10**7, 103.012)
+    tally.on_plan("STRIKE", 5 * 10**7, 105.102)
+    assert tally.plan_latencies == pytest.approx([0.010, 0.100])
+    assert any(line.startswith("camera-to-plan latency: p50 55 ms") for line in
+               summary_lines(tally, duration=1.0))
+
+
 def fake_launch_modules():
     """Just enough of launch and launch_ros (not on PyPI) to run the launch file's logic."""
     class Action:

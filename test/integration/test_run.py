@@ -76,6 +76,7 @@ def test_a_short_trial_runs_end_to_end(ros_env, run_directory):
     beliefs = next(line for line in out.splitlines() if line.startswith("estimator: "))
     assert int(beliefs.split()[1]) > 50, beliefs  # 50 Hz for 5 s, some frames may queue
     assert "      0-5     s" in out  # the error table's one row
+    assert "camera-to-plan latency: p50 " in out  # B's plans are decided on beliefs
     assert "recording: " in out
     if "recorder" in declared:
         assert ".mcap" in out.split("recording: ")[1].splitlines()[0]
