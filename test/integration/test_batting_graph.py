@@ -11,7 +11,8 @@ strikes the nearest reachable state); and the object meets the bat during a plan
 Strategy A (no impact noise in the world nor in planning) at a reduced real-time factor, with
 a shorter look-ahead and no re-planning just before the contact (the decision most likely to
 come too late), so that a decision of a second or two of wall time on a loaded machine still
-arrives before the contact it plans for.
+arrives before the contact it plans for. The run stops once the evidence is in (a strike the
+object met, its time half a second past), or after ``SIM_SECONDS``.
 """
 
 import math
@@ -92,27 +93,36 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
         "-p", "wait_for_subscribers:="
               f"[world/object_state={len(CAMERAS)}, joint_states=4, world/events]"])
 
-    def ran_out():
-        return joints and conversions.to_seconds(joints[-1].header.stamp) >= SIM_SECONDS - 0.01
+    def sim_time():
+        return conversions.to_seconds(joints[-1].header.stamp) if joints else 0.0
+
+    def met_strikes():
+        strikes = [conversions.plan_from_message(p) for p in plans
+                   if p.mode == BatPlan.MODE_STRIKE]
+        bat_impacts = [conversions.to_seconds(e.header.stamp) for e in events
+                       if e.kind == WorldEvent.KIND_IMPACT_BAT]
+        return strikes, bat_impacts, [s for s in strikes if any(
+            abs(t - s.strike_time) <= STRIKE_WINDOW for t in bat_impacts)]
+
+    def done():
+        met = met_strikes()[2]
+        return sim_time() >= SIM_SECONDS - 0.01 or (
+            met and sim_time() >= met[0].strike_time + 0.5)
 
     deadline = time.monotonic() + SIM_SECONDS / REAL_TIME_FACTOR + 240
-    while not ran_out() and time.monotonic() < deadline:
+    while not done() and time.monotonic() < deadline:
         rclpy_node.spin_until(lambda: False, timeout=0.1)
         ros_graph.raise_if_any_died()
-    assert ran_out(), ros_graph.report()
+    assert done(), ros_graph.report()
     rclpy_node.spin_until(lambda: False, timeout=2.0)  # the last plans and commands
     codes = ros_graph.stop(sigint_timeout=20)
     assert set(codes.values()) == {0}, (codes, ros_graph.report())
 
+    end = sim_time()
     _assert_plans(plans)
-    _assert_commands(commands)
-    strikes = [conversions.plan_from_message(p) for p in plans
-               if p.mode == BatPlan.MODE_STRIKE]
-    followed = _assert_the_arm_struck(plans, arrivals, joints, ros_graph)
-    bat_impacts = [conversions.to_seconds(e.header.stamp) for e in events
-                   if e.kind == WorldEvent.KIND_IMPACT_BAT]
-    met = [s for s in strikes
-           if any(abs(t - s.strike_time) <= STRIKE_WINDOW for t in bat_impacts)]
+    _assert_commands(commands, end)
+    strikes, bat_impacts, met = met_strikes()
+    followed = _assert_the_arm_struck(plans, arrivals, joints, end, ros_graph)
     assert met, (f"no bat impact within {STRIKE_WINDOW} s of a planned strike: strikes at "
                  f"{[round(s.strike_time, 2) for s in strikes]}, bat impacts at "
                  f"{[round(t, 2) for t in bat_impacts]}\n{ros_graph.report()}")
@@ -133,13 +143,13 @@ def _assert_plans(plans):
         assert plan.planning_time > 0.0 and math.isfinite(plan.planning_time)
 
 
-def _assert_commands(commands):
+def _assert_commands(commands, end):
     limits = WORLD.bat
     assert commands, "the bat controller sent nothing"
     stamps = [conversions.to_seconds(c.header.stamp) for c in commands]
-    assert stamps == sorted(stamps) and stamps[-1] <= SIM_SECONDS + 0.5  # sim time
+    assert stamps == sorted(stamps) and stamps[-1] <= end + 0.5  # sim time
     # 200 Hz of sim time; a quarter of that is enough to show the timer runs on it.
-    assert len(commands) >= 0.25 * 200 * SIM_SECONDS
+    assert len(commands) >= 0.25 * 200 * end
     for command in commands:
         theta, rate = command.position[0], command.velocity[0]
         assert limits.angle_min <= theta <= limits.angle_max
@@ -150,7 +160,7 @@ def _joint_at(joints, when):
     return min(joints, key=lambda j: abs(conversions.to_seconds(j.header.stamp) - when))
 
 
-def _assert_the_arm_struck(plans, arrivals, joints, ros_graph):
+def _assert_the_arm_struck(plans, arrivals, joints, end, ros_graph):
     """Every strike plan in force at its strike time (not replaced before it) that the arm
     could still reach when it arrived found the arm at its angle then; returns the errors."""
     plan_times = sorted(conversions.to_seconds(p.header.stamp) for p in plans)
@@ -161,7 +171,7 @@ def _assert_the_arm_struck(plans, arrivals, joints, ros_graph):
             continue
         plan = conversions.plan_from_message(msg)
         replaced = [t for t in plan_times if plan.stamp < t <= plan.strike_time]
-        if replaced or plan.strike_time > SIM_SECONDS:
+        if replaced or plan.strike_time > end:
             continue
         taken = _joint_at(joints, arrival + ARRIVAL_SLACK)
         start = conversions.to_seconds(taken.header.stamp)
