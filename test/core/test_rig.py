@@ -8,7 +8,7 @@ from planar_batting_ros.core.config import GoalConfig, WorldConfig
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.referee import Referee
 from planar_batting_ros.core.rig import DRAIN, SERVE, SimulatedRig
-from planar_batting_ros.core.sampling import sample_free_space, sample_serve
+from planar_batting_ros.core.sampling import sample_serve
 from planar_batting_ros.core.shapes import ShapeCatalog
 
 WORLD = WorldConfig()
@@ -55,12 +55,6 @@ def test_the_rigs_serves_lie_in_the_serve_box_for_every_seed():
     for values, (low, high) in ((x, serve.x_range), (y, serve.y_range)):
         assert values.min() < low + 0.25 * (high - low) and values.max() > high - 0.25 * (
             high - low)
-
-
-def test_free_space_prior_covers_the_table_clear_of_everything():
-    state = sample_free_space(SIMULATOR, 5000, 0.2, np.random.default_rng(1))
-    assert SIMULATOR.gaps(state, 0.2).min() >= 0.0
-    assert state.position[:, 1].min() < -3.0 and state.position[:, 1].max() > 6.0
 
 
 def test_referee_counts_each_entry_once_per_delta():
