@@ -306,7 +306,8 @@ def confidence_interval(counts: np.ndarray, level: float = 0.95):
 def markdown_table(results: list[TrialResult], deltas, caption: str = "") -> str:
     """Table I's layout (sums over trials), then the per-delta means with 95 % intervals."""
     by = counts_by_strategy(results)
-    head = "| strategy | " + " | ".join(f"{d:.2f}" for d in deltas) + " | trials |"
+    columns = "| strategy | " + " | ".join(f"{d:.2f}" for d in deltas) + " |"
+    head = columns + " trials |"
     rule = "|---" * (len(deltas) + 2) + "|"
     lines = [caption, "", head, rule] if caption else [head, rule]
     for name, counts in by.items():
@@ -315,8 +316,7 @@ def markdown_table(results: list[TrialResult], deltas, caption: str = "") -> str
         lines.append(f"| {label} | " + " | ".join(str(int(v)) for v in sums)
                      + f" | {len(counts)} |")
     lines += ["", "Per-trial mean, with 95 % confidence interval (Student t over trials):", "",
-              head.replace(" trials |", " |").replace("| trials", ""),
-              "|---" * (len(deltas) + 1) + "|"]
+              columns, "|---" * (len(deltas) + 1) + "|"]
     for name, counts in by.items():
         mean, half = confidence_interval(counts)
         cells = [f"{m:.2f} ± {h:.2f}" if np.isfinite(h) else f"{m:.2f}"

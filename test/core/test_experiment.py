@@ -81,3 +81,8 @@ def test_confidence_interval_and_table_layout():
                for i, c in enumerate(counts)]
     table = experiment.markdown_table(results, (0.07, 0.08))
     assert "| B. bat best particle, with uncertainty in planning | 6 | 6 | 3 |" in table
+    # Both tables are well-formed: every row has as many cells as its header.
+    rows = [line for line in table.splitlines() if line.startswith("|")]
+    heads = [k for k, line in enumerate(rows) if line.startswith("| strategy")]
+    for start, end in zip(heads, heads[1:] + [len(rows)]):
+        assert len({line.count("|") for line in rows[start:end]}) == 1, rows[start:end]
