@@ -17,7 +17,9 @@ Trials go through an executor: local processes (``--workers``, default 2) with a
 stderr, or a Dask distributed cluster (``--scheduler ADDRESS``). Outputs in ``--out``:
 
 - ``table1.md``: Table I's layout (rows A-J, columns delta = 0.07 ... 0.15), sums over trials,
-  then per-delta means with 95 % confidence intervals (Student t over trials);
+  then per-delta means with 95 % confidence intervals (Student t over trials), then ours
+  beside the paper's and the paper's orderings tested on paired trials
+  (:mod:`planar_batting_ros.experiments.paper_comparison`);
 - ``trials.csv``: one row per trial (strategy, trial, seed, serves, counts per delta, wall time,
   decision times);
 - ``table1.png``: counts against delta per strategy, beside the paper's numbers (unless
@@ -429,6 +431,8 @@ def main(argv=None) -> int:
     table = markdown_table(results, deltas, caption_of(args))
     table += (f"\nWall time {wall:.0f} s for {ran} trials ({len(results)} in whole rounds) "
               f"with {args.workers if not args.scheduler else 'a Dask cluster'} workers.\n")
+    from planar_batting_ros.experiments.paper_comparison import by_trial, comparison_markdown
+    table += "\n" + comparison_markdown(by_trial(results), deltas)
     (out / "table1.md").write_text(table)
     (out / "trials.csv").write_text(trials_csv(results, deltas))
     if args.plot:

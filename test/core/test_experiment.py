@@ -11,6 +11,7 @@ from planar_batting_ros import cli
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.experiments import batting as experiment
+from planar_batting_ros.experiments import paper_comparison as comparison
 from planar_batting_ros.planning.planner import PlannerConfig
 from planar_batting_ros.planning.strategies import parse_strategies, strategy
 
@@ -86,3 +87,35 @@ def test_confidence_interval_and_table_layout():
     heads = [k for k, line in enumerate(rows) if line.startswith("| strategy")]
     for start, end in zip(heads, heads[1:] + [len(rows)]):
         assert len({line.count("|") for line in rows[start:end]}) == 1, rows[start:end]
+
+
+def test_the_papers_orderings_are_tested_on_paired_trials(tmp_path, capsys):
+    """A beats B in every trial (holds); C and D tie on average with scatter (unresolved); E
+    loses to F in every trial (reversed). Read back from a trials.csv as the command does."""
+    rng = np.random.default_rng(0)
+    results = []
+    for i in range(8):
+        base = rng.integers(0, 5, 9)
+        noise = rng.integers(-3, 4)
+        for name, passes in (("A", base + 2), ("B", base), ("C", base + noise),
+                             ("D", base - noise), ("E", base), ("F", base + 1)):
+            results.append(experiment.TrialResult(name, i, 0, tuple(int(v) for v in passes),
+                                                  1, int(sum(passes)), 0.0))
+    path = tmp_path / "trials.csv"
+    path.write_text(experiment.trials_csv(results, SPEC["world"].goal.deltas))
+    assert comparison.main([str(path)]) == 0
+    text = capsys.readouterr().out
+    cells = [[c.strip() for c in line.split("|")[1:-1]] for line in text.splitlines()
+             if line.startswith("| ")]
+    verdicts = {row[0]: row[-1] for row in cells if len(row) == 4}
+    assert verdicts["A at least B"] == "holds"
+    assert verdicts["C above D"] == "unresolved"
+    assert verdicts["E above F"] == "reversed"
+    assert "| A | 8 | " in text  # the side-by-side row: 8 trials of ours
+
+
+def test_a_bad_trials_file_is_one_line(tmp_path):
+    (tmp_path / "notes.csv").write_text("a,b\n1,2\n")
+    for path in (tmp_path / "missing.csv", tmp_path / "notes.csv"):
+        with pytest.raises(ConfigError, match="trials"):
+            comparison.main([str(path)])
