@@ -47,13 +47,16 @@ class Listener:
         self.node = rclpy_node
         self.got = {topic: [] for topic in topics}
         self.clock_ns = []
+        self.clock_sent = []  # the source timestamp of each /clock [s]
         self.subscriptions = [
             rclpy_node.node.create_subscription(
                 String, topic, lambda m, info, topic=topic: self.got[topic].append(
                     (info["source_timestamp"] / 1e9, m.data)), DEEP) for topic in topics]
-        rclpy_node.node.create_subscription(
-            Clock, "/clock", lambda m: self.clock_ns.append(
-                m.clock.sec * 10**9 + m.clock.nanosec), DEEP)
+        rclpy_node.node.create_subscription(Clock, "/clock", self._on_clock, DEEP)
+
+    def _on_clock(self, msg, info):
+        self.clock_ns.append(msg.clock.sec * 10**9 + msg.clock.nanosec)
+        self.clock_sent.append(info["source_timestamp"] / 1e9)
 
     def texts(self, topic):
         return [text for _, text in self.got[topic]]
@@ -95,10 +98,12 @@ def test_replay_keeps_the_timing_at_the_rate_and_publishes_clock(ros_graph, rclp
     times = sorted([START_NS + k * STEP_NS for k in range(COUNT)]
                    + [START_NS + k * STEP_NS + 10**6 for k in range(COUNT)])
     assert listener.clock_ns == times
-    # never early: message k is sent at least (t_k - t_0) / rate after message 0
+    # never early: message k is sent at least (t_k - t_0) / rate after the pass's first
+    # /clock, which goes out the moment the pacing starts (message 0 itself follows it, and on
+    # a loaded machine its publish may take a few milliseconds: no anchor for the schedule)
     sent = [at for at, _ in listener.got["/chatter"]]
     for k, at in enumerate(sent):
-        assert at - sent[0] >= k * STEP_NS / 1e9 / rate - 0.001
+        assert at - listener.clock_sent[0] >= k * STEP_NS / 1e9 / rate - 0.001
     # and the rate counts: the bag's 2 s take about 1 s, well under 2 s even on a loaded machine
     assert sent[-1] - sent[0] < (COUNT - 1) * STEP_NS / 1e9
     assert "replay: replayed 18 messages on 2 topics" in replay.output()

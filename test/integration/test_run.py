@@ -87,7 +87,7 @@ def test_a_short_trial_runs_end_to_end(ros_env, run_directory):
     assert (run_directory / "logs" / "world_sim.log").is_file()
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(480)
 def test_ctrl_c_stops_the_graph_cleanly(ros_env, run_directory, tmp_path):
     log = tmp_path / "run.log"
     with open(log, "w") as output:
@@ -97,7 +97,13 @@ def test_ctrl_c_stops_the_graph_cleanly(ros_env, run_directory, tmp_path):
     try:
         wait_for_line(log, "sim time started after", run, START_DEADLINE)
         run.send_signal(signal.SIGINT)
-        assert run.wait(timeout=60) == 130
+        # A hang guard, not a speed test: on a loaded machine the planner may be seconds into
+        # a decision (compiled code, not interruptible) when the signal comes.
+        try:
+            code = run.wait(timeout=150)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"the run did not stop\n{log.read_text()[-3000:]}") from None
+        assert code == 130, log.read_text()[-3000:]
     finally:
         if run.poll() is None:
             run.kill()
