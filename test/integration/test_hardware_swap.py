@@ -11,7 +11,9 @@ setpoints, or ``bat/joint_trajectory``, with 20 ms of latency and a 50 ms first-
 Asserted, for both of the controller's outputs: nothing of the simulator is in the graph; the
 estimator believes; the planner plans (more than HOLD, since the object is seen); every setpoint
 or trajectory point the controller sends is within the joint's limits; and the stand-in arm
-moves, within the limits, stamped on the replay's clock. What flows, not how fast.
+moves, within the limits, stamped on the replay's clock. What flows, not how fast: the graph is
+stopped once all of it has been seen (the arm moved twice as far as asserted), or the replay
+ends.
 """
 
 import math
@@ -43,6 +45,7 @@ CLOCK_PERIOD = 0.005
 STANDIN_ARM = Path(__file__).with_name("standin_arm.py")
 DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
 EPS = 1e-9
+MOVED = 0.02  # [rad] the arm has followed the controller once it moved this far
 
 
 def write_segments_bag(path, seconds=SIM_SECONDS, seed=5):
@@ -112,12 +115,19 @@ def test_graph_plans_and_commands_a_standin_arm(ros_graph, rclpy_node, tmp_path,
         "-p", f"rate:={REPLAY_RATE}", "-p", "wait_timeout:=120.0",
         "-p", f"wait_for_subscribers:=[/clock=4, {', '.join(segments)}]"])
 
+    def evidence_in():
+        """Beliefs, a plan beyond HOLD, the controller's output and the arm moved by it."""
+        out = commands if output == "joint_state" else trajectories
+        return (beliefs and out and len(joints) > 1 and any(p.mode != BatPlan.MODE_HOLD
+                                                            for p in plans)
+                and _moved(joints) > 2 * MOVED)
+
     deadline = time.monotonic() + SIM_SECONDS / REPLAY_RATE + 300
-    while replay.running() and time.monotonic() < deadline:
+    while replay.running() and not evidence_in() and time.monotonic() < deadline:
         rclpy_node.spin_until(lambda: False, timeout=0.1)
         alive = [p for p in ros_graph.processes.values() if p.name != "replay"]
         assert all(p.running() for p in alive), ros_graph.report()
-    assert replay.returncode == 0, ros_graph.report()
+    assert replay.running() or replay.returncode == 0, ros_graph.report()
     rclpy_node.spin_until(lambda: False, timeout=2.0)  # what is still in flight
     topics = set(ros_graph.topic_names())
     codes = ros_graph.stop(sigint_timeout=20)
@@ -134,11 +144,15 @@ def test_graph_plans_and_commands_a_standin_arm(ros_graph, rclpy_node, tmp_path,
     else:
         _assert_trajectories(trajectories)
         assert not commands
-    moved = max(j.position[0] for j in joints) - min(j.position[0] for j in joints)
-    assert moved > 0.02, f"the stand-in arm moved {moved:.4f} rad\n{ros_graph.report()}"
+    moved = _moved(joints)
+    assert moved > MOVED, f"the stand-in arm moved {moved:.4f} rad\n{ros_graph.report()}"
     print(f"\n{output}: {len(beliefs)} beliefs, {len(plans)} plans "
           f"({[p.mode for p in plans]}), {len(commands)} setpoints, {len(trajectories)} "
           f"trajectories, {len(joints)} joint states, the arm moved over {moved:.3f} rad")
+
+
+def _moved(joints):
+    return max(j.position[0] for j in joints) - min(j.position[0] for j in joints)
 
 
 def _within(theta, rate):
@@ -151,7 +165,7 @@ def _assert_arm(joints):
     stamps = [conversions.to_seconds(j.header.stamp) for j in joints]
     assert stamps == sorted(stamps) and 0.0 < stamps[0] and stamps[-1] <= SIM_SECONDS + EPS
     # 200 Hz of the replay's clock; half of it is enough to show it runs on that clock.
-    assert len(joints) >= 0.5 * 200 * SIM_SECONDS
+    assert len(joints) >= 0.5 * 200 * (stamps[-1] - stamps[0])
     assert all(j.name == ["bat_joint"] and _within(j.position[0], j.velocity[0])
                for j in joints)
 
