@@ -17,6 +17,12 @@ candidate the look-ahead
    are injected in the look-ahead, since the hypothesised truth is in the set);
 4. records the entropy of Eq. (11), corrected (DESIGN §3): ``H = 1 + log 2 pi + log det S / 2``.
 
+A set of more than ``max_hypotheses`` pose hypotheses (the filter's groups of one pose with
+every shape) is first thinned to that many, drawn by their total weights (systematic, from the
+planner's stream), each kept whole with its members' weights within it: the look-ahead costs
+what the filter costs per particle, and at N = 2,000 five candidates took 11 s of a core in the
+graph. A set of at most ``max_hypotheses`` (the paper's 200 particles: 28) is used as it is.
+
 The chosen control is the candidate whose entropy reaches the lowest value over the look-ahead,
 run until the time of that lowest value (at least ``min_information_time``).
 """
@@ -33,6 +39,7 @@ from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resampling import systematic_resample
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.planning.readings import camera_readings, fold_in
 
@@ -80,6 +87,20 @@ class InformationLookahead:
         self.config = replace(estimator_config, initial_frames=0, max_injection=0.0)
         self._filters: dict[int, ParticleFilter] = {}
 
+    def thinned(self, particles: BodyState, weights: np.ndarray, max_hypotheses: int):
+        """(particles, weights) with at most ``max_hypotheses`` whole pose hypotheses (module
+        docstring); the set itself when it has no more."""
+        members = len(self.simulator.shapes)
+        groups = len(particles) // members
+        if groups <= max_hypotheses:
+            return particles, weights
+        w = np.asarray(weights, dtype=float)[:groups * members].reshape(groups, members)
+        totals = w.sum(axis=1)
+        kept = np.sort(systematic_resample(totals / totals.sum(), max_hypotheses, self.rng))
+        rows = (kept[:, None] * members + np.arange(members)).ravel()
+        within = w[kept] / np.maximum(w[kept].sum(axis=1, keepdims=True), 1e-300)
+        return particles.take(rows), (within / max_hypotheses).ravel()
+
     def _fork(self, particles: BodyState, weights: np.ndarray, now: float) -> ParticleFilter:
         n = len(particles)
         if n not in self._filters:
@@ -99,8 +120,11 @@ class InformationLookahead:
     def decide(self, particles: BodyState, weights: np.ndarray, truth: BodyState,
                joint_state, now: float, omegas, amplitude: float, lookahead: float,
                frame_period: float, noise_stddev: float,
-               min_time: float = 0.0) -> InformationDecision:
+               min_time: float = 0.0, max_hypotheses: int | None = None
+               ) -> InformationDecision:
         """Simulate each candidate (module docstring) and choose; arrays are not changed."""
+        if max_hypotheses is not None:
+            particles, weights = self.thinned(particles, weights, max_hypotheses)
         frames = max(1, round(lookahead / frame_period))
         times = now + frame_period * np.arange(1, frames + 1)
         entropies = np.full((len(omegas), frames), np.inf)

@@ -81,6 +81,7 @@ class PlannerConfig:
     lookahead: float = 2.5  # n-step look-ahead of §V-A [s]
     lookahead_frame_period: float = 0.25  # simulated readings every ... in the look-ahead [s]
     lookahead_step: float = 0.05  # longest physics step of the look-ahead's filter [s]
+    lookahead_hypotheses: int = 30  # pose hypotheses the look-ahead keeps at most (x 7 shapes)
     min_information_time: float = 0.2  # shortest information phase [s]
     angle_grid: int = 7  # bat angles at contact, over the joint's range
     rate_grid: int = 5  # bat rates at contact, over [-velocity_limit, velocity_limit]
@@ -107,7 +108,7 @@ class PlannerConfig:
         require(1e-3 <= self.lookahead_step <= 0.1, "planner.lookahead_step", "in [0.001, 0.1] [s]",
                 self.lookahead_step)
         for key in ("angle_grid", "rate_grid", "noise_samples", "set_samples",
-                    "polish_evaluations"):
+                    "polish_evaluations", "lookahead_hypotheses"):
             value = getattr(self, key)
             require(isinstance(value, int) and value >= 1, f"planner.{key}", "an integer >= 1",
                     value)
@@ -219,7 +220,7 @@ class Planner:
         decision = self.lookahead.decide(
             particles, weights, belief.best, joint_state, now, cfg.information_omegas,
             cfg.amplitude, cfg.lookahead, cfg.lookahead_frame_period,
-            self.planning_noise_stddev, cfg.min_information_time)
+            self.planning_noise_stddev, cfg.min_information_time, cfg.lookahead_hypotheses)
         self.last_information = decision
         return BatPlan(mode=SINUSOID, strategy=self.strategy.name, amplitude=cfg.amplitude,
                        frequency=decision.omega, start_time=now, end_time=decision.end_time,
