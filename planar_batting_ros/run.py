@@ -49,6 +49,7 @@ from planar_batting_ros.core.config import load_world_config
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.trial_summary import NANOSECONDS, TrialTally, summary_lines
 
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # rmw's name for an endpoint's node not yet known
 PROGRESS_PERIOD = 0.5  # [s of wall time] between progress lines on a terminal
 PROGRESS_SIM_STEP = 10.0  # [s of sim time] between progress lines in a log (not a terminal)
 DRAIN_WAIT = 10.0  # [s of wall time] at most, for the last beliefs after the trial's end
@@ -274,8 +275,12 @@ def refuse_a_busy_domain(observer, domain_id: int, namespace: str) -> None:
     pid-derived domain was ours). Checked until sim time starts, as discovery allows.
     """
     ours = (namespace or "/", "world_sim")
+    # An endpoint can be discovered before the node that owns it (its name is then unknown,
+    # for a moment): such a one is looked at again at the next check, not taken for foreign.
+    # Seen on a loaded machine: this trial's own world_sim, nameless, refused its own trial.
     clocks = [(info.node_namespace, info.node_name)
-              for info in observer.node.get_publishers_info_by_topic("/clock")]
+              for info in observer.node.get_publishers_info_by_topic("/clock")
+              if info.node_name != UNKNOWN_NODE_NAME]
     if len(clocks) > 1 or any(clock != ours for clock in clocks):
         raise launching.LaunchError(
             f"ROS domain {domain_id} already has a /clock publisher (another graph is running "

@@ -234,3 +234,28 @@ def test_the_strategy_names_are_the_planners():
     from planar_batting_ros.planning.strategies import STRATEGIES
 
     assert tuple(STRATEGIES) == bringup.STRATEGIES
+
+
+class GraphAnswers:
+    """What rclpy's graph query answers for /clock: (namespace, name) per publisher."""
+
+    def __init__(self, *publishers):
+        self.node = self
+        self.publishers = [types.SimpleNamespace(node_namespace=ns, node_name=name)
+                           for ns, name in publishers]
+
+    def get_publishers_info_by_topic(self, topic):
+        assert topic == "/clock"
+        return self.publishers
+
+
+def test_a_busy_domain_is_a_foreign_clock_not_a_nameless_endpoint_of_ours():
+    from planar_batting_ros import launching, run
+
+    nameless = ("_NODE_NAMESPACE_UNKNOWN_", run.UNKNOWN_NODE_NAME)
+    for fine in [(), (("/", "world_sim"),), (nameless,), (("/", "world_sim"), nameless)]:
+        run.refuse_a_busy_domain(GraphAnswers(*fine), 7, "/")
+    for busy in [(("/", "world_sim"), ("/", "world_sim")), (("/other", "world_sim"),),
+                 (("/", "replay"), nameless)]:
+        with pytest.raises(launching.LaunchError, match="domain 7 already has a /clock"):
+            run.refuse_a_busy_domain(GraphAnswers(*busy), 7, "/")

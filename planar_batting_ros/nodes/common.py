@@ -18,7 +18,11 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    NotInitializedException,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -163,17 +167,8 @@ def run(node_class, args=None) -> None:
         sys.exit(2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RuntimeError:
-        # A SIGINT or SIGTERM can shut the context down while the executor is taking a
-        # message; rclpy then raises from the take ("Unable to convert call argument"), at
-        # times a moment before the context reads as shut down (seen once in `make run`'s
-        # Ctrl-C test). After a shutdown that is the shutdown; before one it is a real error.
-        if not _shut_down_within(SHUTDOWN_GRACE):
-            raise
-    except SystemError as error:
-        # Ctrl-C inside a compiled (numba) kernel, e.g. during a planner's decision, comes out
-        # as a SystemError caused by the KeyboardInterrupt: that is the interrupt too.
-        if not _caused_by(error, KeyboardInterrupt):
+    except (NotInitializedException, RuntimeError, SystemError) as error:
+        if not _is_the_interrupt(error):
             raise
     finally:
         if node is not None:
@@ -181,6 +176,23 @@ def run(node_class, args=None) -> None:
                 node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _is_the_interrupt(error: Exception) -> bool:
+    """Whether ``error`` is how a stopping signal surfaced, not a failure of the node."""
+    if isinstance(error, NotInitializedException):
+        # A signal during the constructor (compiling kernels takes seconds) shuts the context
+        # down before the node is made.
+        return not rclpy.ok()
+    if isinstance(error, SystemError):
+        # Ctrl-C inside a compiled (numba) kernel, e.g. during a planner's decision, comes out
+        # as a SystemError caused by the KeyboardInterrupt.
+        return _caused_by(error, KeyboardInterrupt)
+    # A SIGINT or SIGTERM can shut the context down while the executor is taking a message;
+    # rclpy then raises RuntimeError from the take ("Unable to convert call argument"), at times
+    # a moment before the context reads as shut down (seen once in `make run`'s Ctrl-C test).
+    # After a shutdown that is the shutdown; before one it is a real error.
+    return _shut_down_within(SHUTDOWN_GRACE)
 
 
 def _caused_by(error: BaseException, kind: type) -> bool:
