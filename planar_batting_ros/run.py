@@ -353,16 +353,23 @@ def dead_process_report(graph) -> str:
 
 
 @contextlib.contextmanager
-def sigterm_as_interrupt():
-    """SIGTERM ends the trial as Ctrl-C does: the graph is stopped cleanly either way."""
+def signals_as_interrupt():
+    """SIGINT and SIGTERM end the trial as Ctrl-C does: the graph is stopped cleanly either way.
+
+    SIGINT is taken explicitly: a shell that is not interactive starts its background jobs
+    with SIGINT ignored, and Python then leaves it ignored, so a `kill -INT` (or a test's) would
+    not stop a trial started from a script (seen: the Ctrl-C test failed whenever the suite was
+    started in the background)."""
     def interrupt(signum, frame):
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = {signum: signal.signal(signum, interrupt)
+                for signum in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv=None) -> int:
@@ -416,7 +423,7 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
     shm_before = launching.shm_files()
     problem, status = None, 0
     wall_start = time.monotonic()
-    with sigterm_as_interrupt(), launching.ProcessGraph(env, log_dir=output / "logs") as graph:
+    with signals_as_interrupt(), launching.ProcessGraph(env, log_dir=output / "logs") as graph:
         observer = TrialObserver(int(env["ROS_DOMAIN_ID"]), trial.namespace, tally,
                                  [camera.name for camera in trial.world.cameras])
         try:
@@ -432,7 +439,6 @@ def run_and_report(env, trial: Trial, startup_timeout: float) -> int:
             try:
                 codes = stop_graph(graph)
             finally:
-                signal.signal(signal.SIGINT, signal.default_int_handler)
                 observer.close()
     launching.remove_stale_shm(shm_before)
     wall = time.monotonic() - wall_start
