@@ -11,3 +11,15 @@ class PlanarBattingError(Exception):
 
 class ConfigError(PlanarBattingError, ValueError):
     """A configuration value or parameter is outside its allowed range."""
+
+
+def exit_with(main, prog: str):
+    """``sys.exit(main())`` for a ``python -m`` command: a PlanarBattingError is one line on
+    stderr, ``<prog>: error: ...``, and exit status 2."""
+    import sys
+
+    try:
+        sys.exit(main())
+    except PlanarBattingError as error:
+        print(f"{prog}: error: {error}", file=sys.stderr)
+        sys.exit(2)

@@ -157,6 +157,7 @@ class TrialObserver:
 
         from planar_batting_ros.nodes.camera import segment_topic
         from planar_batting_ros.nodes.common import CLOCK_QOS, EVENT_QOS
+        from planar_batting_ros.nodes.conversions import to_nanoseconds as stamp_ns
 
         # The summary wants every message: a deep history, so a busy machine that delays this
         # process's executor drops nothing (the nodes' sensor streams keep 100).
@@ -217,10 +218,6 @@ class TrialObserver:
         self.thread.join(timeout=5.0)
         self.executor.shutdown()
         self.node.destroy_node()
-
-
-def stamp_ns(stamp) -> int:
-    return stamp.sec * NANOSECONDS + stamp.nanosec
 
 
 class Progress:

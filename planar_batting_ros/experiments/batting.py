@@ -44,7 +44,7 @@ from planar_batting_ros.core.config import WorldConfig, load_world_config
 from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.rig import GOAL_PASS, IMPACT_BAT, IMPACT_WALL, SimulatedRig
-from planar_batting_ros.errors import ConfigError, PlanarBattingError
+from planar_batting_ros.errors import ConfigError, exit_with
 from planar_batting_ros.planning.planner import Planner, PlannerConfig
 from planar_batting_ros.planning.readings import camera_readings, fold_in
 from planar_batting_ros.planning.strategies import (
@@ -446,8 +446,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except PlanarBattingError as error:
-        print(f"planar-batting experiment: error: {error}", file=sys.stderr)
-        sys.exit(2)
+    exit_with(main, "planar-batting experiment")

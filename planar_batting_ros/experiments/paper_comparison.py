@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from planar_batting_ros.errors import ConfigError, PlanarBattingError
+from planar_batting_ros.errors import ConfigError, exit_with
 from planar_batting_ros.experiments.batting import PAPER_TABLE_I, confidence_interval
 from planar_batting_ros.planning.strategies import STRATEGIES
 
@@ -129,8 +128,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except PlanarBattingError as error:
-        print(f"paper_comparison: error: {error}", file=sys.stderr)
-        sys.exit(2)
+    exit_with(main, "paper_comparison")

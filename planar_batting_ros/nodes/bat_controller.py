@@ -106,8 +106,8 @@ class BatController(Node):
         if joint is None:
             return
         stamp = conversions.to_seconds(msg.header.stamp)
-        newest = self.jumps.newest.get("joint_states", -float("inf"))
-        if self.jumps.went_back("joint_states", stamp):
+        newest = self.jumps.went_back("joint_states", stamp)
+        if newest is not None:
             self.get_logger().warning(f"bat_controller: sim time went back from {newest:.3f} s "
                                       f"to {stamp:.3f} s: dropping the plan, holding")
             self.core.reset()

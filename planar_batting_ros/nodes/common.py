@@ -125,14 +125,17 @@ class TimeJumps:
     def __init__(self):
         self.newest: dict[str, float] = {}
 
-    def went_back(self, stream: str, stamp: float) -> bool:
-        """Whether ``stamp`` [s] is more than ``JUMP_BACK`` before ``stream``'s newest; on a
-        jump every stream is forgotten (they all start again)."""
-        back = stamp < self.newest.get(stream, -float("inf")) - JUMP_BACK
-        if back:
+    def went_back(self, stream: str, stamp: float) -> float | None:
+        """The newest stamp of ``stream`` [s] if ``stamp`` is more than ``JUMP_BACK`` before it
+        (sim time went back from there), else None; on a jump every stream is forgotten (they
+        all start again)."""
+        newest = self.newest.get(stream, -float("inf"))
+        if stamp < newest - JUMP_BACK:
             self.newest.clear()
-        self.newest[stream] = max(self.newest.get(stream, -float("inf")), stamp)
-        return back
+            self.newest[stream] = stamp
+            return newest
+        self.newest[stream] = max(newest, stamp)
+        return None
 
 
 SHUTDOWN_GRACE = 1.0  # [s] a take interrupted by a signal waits this long for the shutdown

@@ -44,6 +44,11 @@ def to_seconds(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def to_nanoseconds(stamp: Time) -> int:
+    """A stamp as integer nanoseconds (exact, for matching stamps)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def object_state(row, stamp: float, in_play: bool = True) -> ObjectState:
     """ObjectState from a (7,) row (x, y, phi, vx, vy, omega, shape)."""
     msg = ObjectState()

@@ -151,8 +151,8 @@ class Estimator(Node):
     def _saw(self, stream: str, stamp: float) -> None:
         """Start afresh if ``stamp`` says sim time went back in ``stream`` (the joint states or
         one camera's segments)."""
-        newest = self.jumps.newest.get(stream, -float("inf"))
-        if self.jumps.went_back(stream, stamp):
+        newest = self.jumps.went_back(stream, stamp)
+        if newest is not None:
             self.get_logger().warning(f"sim time went back from {newest:.3f} s to "
                                       f"{stamp:.3f} s ({stream}): starting the filter afresh")
             self._start_afresh()
@@ -163,15 +163,14 @@ class Estimator(Node):
             stamp = conversions.to_seconds(msg.header.stamp)
             self._saw("joint_states", stamp)
             self.track.add(stamp, *joint)
-            stamp_ns = msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec
-            for released in self.sync.pace(stamp_ns, time.monotonic()):
+            for released in self.sync.pace(conversions.to_nanoseconds(msg.header.stamp),
+                                           time.monotonic()):
                 self._update(*released)
 
     def _on_segment(self, camera: int, msg: CameraSegment) -> None:
         self._saw(self.cameras[camera], conversions.to_seconds(msg.header.stamp))
-        stamp_ns = msg.header.stamp.sec * NANOSECONDS + msg.header.stamp.nanosec
-        for released in self.sync.add(camera, stamp_ns, conversions.camera_reading(msg),
-                                      time.monotonic()):
+        for released in self.sync.add(camera, conversions.to_nanoseconds(msg.header.stamp),
+                                      conversions.camera_reading(msg), time.monotonic()):
             self._update(*released)
 
     def _expire(self) -> None:

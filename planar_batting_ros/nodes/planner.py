@@ -129,8 +129,8 @@ class Planner(Node):
         """Start again if ``stamp`` says sim time went back in ``stream``: a new era, the
         unpaired messages dropped; the core is reset at its next use (a decision may hold it
         for seconds, and the executor must not wait for that)."""
-        newest = self.jumps.newest.get(stream, -float("inf"))
-        if not self.jumps.went_back(stream, stamp):
+        newest = self.jumps.went_back(stream, stamp)
+        if newest is None:
             return
         self.get_logger().warning(f"planner: sim time went back from {newest:.3f} s to "
                                   f"{stamp:.3f} s ({stream}): starting again")
