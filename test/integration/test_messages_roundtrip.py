@@ -5,6 +5,7 @@ is set to a value that differs from its default, and the echo must equal what wa
 """
 
 import sys
+import time
 from pathlib import Path
 
 import planar_batting_msgs.msg as pbm
@@ -119,8 +120,15 @@ def test_round_trip_between_processes(ros_graph, rclpy_node):
     for k, name in enumerate(TYPE_NAMES):
         sent[name] = fill(getattr(pbm, name)(), k + 1)
         assert plain(sent[name]) != plain(getattr(pbm, name)())
-        pubs[name].publish(sent[name])
-    assert rclpy_node.spin_until(lambda: all(received.values()), timeout=15), (
+    # Our reader seeing the echo's writer does not mean that writer has matched our reader
+    # yet (discovery is per side; seen once: one type's echo lost): send again until echoed.
+    deadline = time.monotonic() + 30
+    while not all(received.values()) and time.monotonic() < deadline:
+        for name in TYPE_NAMES:
+            if not received[name]:
+                pubs[name].publish(sent[name])
+        rclpy_node.spin_until(lambda: all(received.values()), timeout=0.5)
+    assert all(received.values()), (
         f'no echo for {[n for n, r in received.items() if not r]}\n{ros_graph.report()}')
     for name in TYPE_NAMES:
         assert plain(received[name][0]) == plain(sent[name]), name
