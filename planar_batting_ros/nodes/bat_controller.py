@@ -45,7 +45,9 @@ from planar_batting_ros.nodes.common import (
     TimeJumps,
     declare,
     default_config_path,
+    refusals,
     run,
+    tolerant_publisher,
 )
 from planar_batting_ros.planning.controller import BatController as ControllerCore
 
@@ -85,10 +87,10 @@ class BatController(Node):
         self.plans_received = self.plans_refused = self.commands_sent = 0
         self.command_pub = self.trajectory_pub = None
         if self.output in ("joint_state", "both"):
-            self.command_pub = self.create_publisher(JointState, "bat/joint_command", EVENT_QOS)
+            self.command_pub = tolerant_publisher(self, JointState, "bat/joint_command", EVENT_QOS)
         if self.output in ("joint_trajectory", "both"):
-            self.trajectory_pub = self.create_publisher(JointTrajectory, "bat/joint_trajectory",
-                                                        EVENT_QOS)
+            self.trajectory_pub = tolerant_publisher(self, JointTrajectory,
+                                                     "bat/joint_trajectory", EVENT_QOS)
         self.next_trajectory = None  # when the next trajectory is due [s]; None: at once
         self.jumps = TimeJumps()
         self.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, EVENT_QOS)
@@ -156,7 +158,9 @@ class BatController(Node):
     def close(self) -> None:
         # Printed, not logged: at shutdown the logging context may already be gone.
         print(f"bat_controller: {self.commands_sent} setpoints, {self.plans_received} plans, "
-              f"{self.plans_refused} refused", file=sys.stderr, flush=True)
+              f"{self.plans_refused} refused"
+              f"{refusals(p for p in (self.command_pub, self.trajectory_pub) if p)}",
+              file=sys.stderr, flush=True)
 
 
 def main(args=None):

@@ -15,6 +15,7 @@ new time. On hardware a camera driver publishes ``camera/<name>/segment`` instea
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -31,8 +32,10 @@ from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
     declare,
     default_config_path,
+    refusals,
     run,
     seeded_sequence,
+    tolerant_publisher,
 )
 
 
@@ -71,7 +74,8 @@ class Camera(Node):
         # node matched but busy in its constructor overflows its inputs' history.
         compile_kernels()
         self.next_frame = 0
-        self.publisher = self.create_publisher(CameraSegment, segment_topic(name), SENSOR_QOS)
+        self.frames = 0
+        self.publisher = tolerant_publisher(self, CameraSegment, segment_topic(name), SENSOR_QOS)
         self.create_subscription(ObjectState, "world/object_state", self._on_state, SENSOR_QOS)
         self.get_logger().info(f"camera {name}: {rate:g} Hz, endpoint noise {noise:g}, "
                                f"seed {seed}")
@@ -94,6 +98,12 @@ class Camera(Node):
             reading = camera_model.CameraReading(False, math.nan, math.nan)
         self.publisher.publish(conversions.camera_segment(
             reading, stamp, self.config.noise_stddev, self.config.name))
+        self.frames += 1
+
+    def close(self) -> None:
+        # Printed, not logged: at shutdown the logging context may already be gone.
+        print(f"{self.get_name()}: {self.frames} frames{refusals([self.publisher])}",
+              file=sys.stderr, flush=True)
 
 
 def main(args=None):

@@ -9,6 +9,9 @@ QoS per kind of topic (written down once, here):
 - ``EVENT_QOS`` for discrete records (world events, bat plans, commands): reliable, keep last
   1000, so bursts of impacts are not dropped.
 - ``CLOCK_QOS`` for /clock: reliable, keep last 10 (rclpy's time source subscribes compatibly).
+
+Every node publishes through :class:`TolerantPublisher`: a sample the middleware refuses is
+counted and dropped, and the node carries on.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from rclpy.exceptions import (
     NotInitializedException,
 )
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from planar_batting_ros.errors import ConfigError, PlanarBattingError
@@ -36,6 +40,55 @@ CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 PACKAGE = "planar_batting_ros"
+
+
+class TolerantPublisher:
+    """A publisher that outlives a sample the middleware refuses.
+
+    Fast DDS's write fails ("cannot publish data") when it cannot add the sample to the
+    writer's history within the writer's blocking time. world_sim died of one, 14 s into a
+    `make run` on a saturated 2-core machine, on world/pose, whose only reader was the recorder
+    (a reader stopped with SIGSTOP does not cause it: the keep-last history drops its oldest).
+    The sample is lost to every reader either way; here it is counted, the topic's first
+    refusal is logged, and the node goes on. Everything else is the wrapped publisher's.
+    """
+
+    def __init__(self, node, publisher):
+        self._node = node
+        self._publisher = publisher
+        self.refused = 0
+
+    def publish(self, message) -> bool:
+        """Publish ``message``; False if the middleware refused it (counted)."""
+        try:
+            self._publisher.publish(message)
+            return True
+        except rclpy_implementation.RCLError as error:
+            if not self._node.context.ok():
+                raise  # the node is shutting down: not a refusal
+            if not self.refused:
+                self._node.get_logger().warning(
+                    f"{self._publisher.topic_name}: the middleware refused a sample, dropped "
+                    f"(a reader is not keeping up; the count is in the closing line): {error}")
+            self.refused += 1
+            return False
+
+    def __getattr__(self, name):
+        return getattr(self._publisher, name)
+
+
+def tolerant_publisher(node, msg_type, topic: str, qos) -> TolerantPublisher:
+    """``node.create_publisher(msg_type, topic, qos)``, as a :class:`TolerantPublisher`."""
+    return TolerantPublisher(node, node.create_publisher(msg_type, topic, qos))
+
+
+def refusals(publishers) -> str:
+    """The closing line's account of refused samples: ``", 0 samples refused"`` or
+    ``", 3 samples refused (/world/pose 3)"``."""
+    counts = [(p.topic_name, p.refused) for p in publishers if p.refused]
+    total = sum(n for _, n in counts)
+    detail = " (" + ", ".join(f"{t} {n}" for t, n in counts) + ")" if counts else ""
+    return f", {total} samples refused{detail}"
 # How a parameter's type reads in an error. A double may be given as an integer (`rate:=50`,
 # as users type it): ROS would refuse that, so doubles are declared with dynamic typing and an
 # integer is converted here.

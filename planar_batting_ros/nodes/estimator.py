@@ -59,8 +59,10 @@ from planar_batting_ros.nodes.common import (
     TimeJumps,
     declare,
     default_config_path,
+    refusals,
     run,
     seeded_sequence,
+    tolerant_publisher,
 )
 
 STRUCTURAL = {"particle_count", "max_prediction_step", "random_seed"}
@@ -123,14 +125,16 @@ class Estimator(Node):
         self.jumps = TimeJumps()
         self._start_afresh()
         self.latencies: list[float] = []
-        self.particles_pub = self.create_publisher(ParticleSet, "estimator/particles",
-                                                   SENSOR_QOS)
-        self.poses_pub = self.create_publisher(PoseArray, "estimator/particle_poses",
-                                               SENSOR_QOS)
-        self.belief_pub = self.create_publisher(Belief, "estimator/belief", SENSOR_QOS)
-        self.best_pub = self.create_publisher(PoseWithCovarianceStamped, "estimator/best_pose",
-                                              SENSOR_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, "estimator/markers", SENSOR_QOS)
+        self.particles_pub = tolerant_publisher(self, ParticleSet, "estimator/particles",
+                                                SENSOR_QOS)
+        self.poses_pub = tolerant_publisher(self, PoseArray, "estimator/particle_poses",
+                                            SENSOR_QOS)
+        self.belief_pub = tolerant_publisher(self, Belief, "estimator/belief", SENSOR_QOS)
+        self.best_pub = tolerant_publisher(self, PoseWithCovarianceStamped,
+                                           "estimator/best_pose", SENSOR_QOS)
+        self.marker_pub = tolerant_publisher(self, MarkerArray, "estimator/markers", SENSOR_QOS)
+        self._outputs = (self.particles_pub, self.poses_pub, self.belief_pub, self.best_pub,
+                            self.marker_pub)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         for index, name in enumerate(self.cameras):
             self.create_subscription(CameraSegment, segment_topic(name),
@@ -215,7 +219,9 @@ class Estimator(Node):
                   f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms, "
                   f"{self.filter.rejected_count} readings rejected, "
                   f"{self.filter.dropped_count} stamps dropped, {self.sync.late_count} "
-                  f"segments too late to fuse", file=sys.stderr, flush=True)
+                  f"segments too late to fuse"
+                  f"{refusals(self._outputs)}",
+                  file=sys.stderr, flush=True)
 
 
 def main(args=None):

@@ -47,8 +47,10 @@ from planar_batting_ros.nodes.common import (
     TimeJumps,
     declare,
     default_config_path,
+    refusals,
     run,
     seeded_sequence,
+    tolerant_publisher,
 )
 from planar_batting_ros.planning.plan import HOLD, STRIKE
 from planar_batting_ros.planning.planner import Planner as PlannerCore
@@ -114,7 +116,7 @@ class Planner(Node):
         self._decider = threading.Thread(target=self._decide_loop, name="planner decisions",
                                          daemon=True)
         self._decider.start()
-        self.plan_pub = self.create_publisher(BatPlan, "planner/bat_plan", EVENT_QOS)
+        self.plan_pub = tolerant_publisher(self, BatPlan, "planner/bat_plan", EVENT_QOS)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         self.create_subscription(Belief, "estimator/belief", self._on_belief, SENSOR_QOS)
         self.create_subscription(ParticleSet, "estimator/particles", self._on_particles,
@@ -254,8 +256,8 @@ class Planner(Node):
         if self.planning_times:
             ms = 1e3 * np.asarray(self.planning_times)
             print(f"planner: {len(ms)} plans, planning time p50 {np.median(ms):.1f} ms, "
-                  f"max {ms.max():.1f} ms, {self.late_decisions} strikes decided too late",
-                  file=sys.stderr, flush=True)
+                  f"max {ms.max():.1f} ms, {self.late_decisions} strikes decided too late"
+                  f"{refusals([self.plan_pub])}", file=sys.stderr, flush=True)
         if self._failure is not None:
             raise self._failure
 

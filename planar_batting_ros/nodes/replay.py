@@ -31,7 +31,14 @@ from rosgraph_msgs.msg import Clock
 from planar_batting_ros.bag import BagError, BagReader
 from planar_batting_ros.errors import ConfigError
 from planar_batting_ros.nodes.bag_conversions import message_class, replay_qos
-from planar_batting_ros.nodes.common import CLOCK_QOS, declare, run, wait_entries
+from planar_batting_ros.nodes.common import (
+    CLOCK_QOS,
+    declare,
+    refusals,
+    run,
+    tolerant_publisher,
+    wait_entries,
+)
 
 CLOCK_TOPIC = "/clock"
 SLEEP_SLICE = 0.05  # [s] longest sleep between checks for a stop request
@@ -71,7 +78,7 @@ class Replay(Node):
                               "publish_clock: it is the clock")
         self.reader = BagReader(path)
         self.topic_publishers = self._make_publishers({t.strip() for t in topics if t.strip()})
-        self.clock_pub = (self.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self.clock_pub = (tolerant_publisher(self, Clock, CLOCK_TOPIC, CLOCK_QOS)
                           if self.publish_clock else None)
         self.replayed = 0
         self._stop = threading.Event()
@@ -99,7 +106,7 @@ class Replay(Node):
             except BagError as error:
                 self.get_logger().warning(f"not replaying {name}: {error}")
                 continue
-            publishers[name] = self.create_publisher(kind, name, replay_qos(topic.offered_qos))
+            publishers[name] = tolerant_publisher(self, kind, name, replay_qos(topic.offered_qos))
         return publishers
 
     # -- the replay thread ---------------------------------------------------------------
@@ -143,8 +150,9 @@ class Replay(Node):
             return
         for publisher in self.topic_publishers.values():
             publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT))
-        print(f"replay: replayed {self.replayed} messages on {len(self.topic_publishers)} topics",
-              flush=True)
+        own = [*self.topic_publishers.values(), *([self.clock_pub] if self.clock_pub else [])]
+        print(f"replay: replayed {self.replayed} messages on {len(self.topic_publishers)} topics"
+              f"{refusals(own)}", flush=True)
 
     def _play_once(self) -> None:
         start_ns = wall_start = last_clock = None
@@ -167,8 +175,7 @@ class Replay(Node):
                 clock.clock.sec, clock.clock.nanosec = divmod(message.log_time_ns, 10**9)
                 self.clock_pub.publish(clock)
                 last_clock = message.log_time_ns
-            publisher.publish(message.data)
-            self.replayed += 1
+            self.replayed += publisher.publish(message.data)
 
     def _sleep_until(self, due: float) -> bool:
         """Sleep until ``due`` (monotonic); False if the node is being stopped."""

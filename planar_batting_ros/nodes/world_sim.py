@@ -28,6 +28,7 @@ On hardware this node is replaced by the arm driver, which honours the same cont
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 
@@ -49,8 +50,10 @@ from planar_batting_ros.nodes.common import (
     SENSOR_QOS,
     declare,
     default_config_path,
+    refusals,
     run,
     seeded_sequence,
+    tolerant_publisher,
     wait_entries,
 )
 
@@ -102,13 +105,13 @@ class WorldSim(Node):
         self.rejected_commands = 0
         self._last_row = None
 
-        self.clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.joint_pub = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
-        self.object_pub = self.create_publisher(ObjectState, "world/object_state", SENSOR_QOS)
-        self.pose_pub = self.create_publisher(PoseStamped, "world/pose", SENSOR_QOS)
-        self.marker_pub = self.create_publisher(MarkerArray, "world/markers", SENSOR_QOS)
+        self.clock_pub = tolerant_publisher(self, Clock, "/clock", CLOCK_QOS)
+        self.joint_pub = tolerant_publisher(self, JointState, "joint_states", SENSOR_QOS)
+        self.object_pub = tolerant_publisher(self, ObjectState, "world/object_state", SENSOR_QOS)
+        self.pose_pub = tolerant_publisher(self, PoseStamped, "world/pose", SENSOR_QOS)
+        self.marker_pub = tolerant_publisher(self, MarkerArray, "world/markers", SENSOR_QOS)
         self._next_markers = 0.0
-        self.event_pub = self.create_publisher(WorldEvent, "world/events", EVENT_QOS)
+        self.event_pub = tolerant_publisher(self, WorldEvent, "world/events", EVENT_QOS)
         self._own_publishers = {p.topic_name: p for p in (self.clock_pub, self.joint_pub,
                                                           self.object_pub, self.pose_pub,
                                                           self.event_pub, self.marker_pub)}
@@ -165,6 +168,9 @@ class WorldSim(Node):
         """Stop the stepping thread (before the node is destroyed); raise what failed in it."""
         self._stop.set()
         self._stepper.join(timeout=5.0)
+        # Printed, not logged: at shutdown the logging context may already be gone.
+        print(f"world_sim: {self.rig.time:.3f} s of sim time"
+              f"{refusals(self._own_publishers.values())}", file=sys.stderr, flush=True)
         if self._failure is not None:
             raise self._failure
 
