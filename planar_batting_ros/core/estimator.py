@@ -267,6 +267,10 @@ class ParticleFilter:
             self.shapes, camera, world.table_box(), IMAGE_TOLERANCE * camera.noise_stddev)
             for camera in self.cameras]
         self._resample = SCHEMES[config.resampling]
+        # Roughening keeps centres of mass within the walls and under the ceiling; the drain
+        # side is open (a drained hypothesis only falls).
+        x_low, x_high, _, y_high = world.table_box()
+        self._walls_box = (x_low, x_high, -math.inf, y_high)
         self.particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None
@@ -458,7 +462,8 @@ class ParticleFilter:
             return
         scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
-                self.rng, group=self.shape_count, shared=SHARED_COORDINATES)
+                self.rng, group=self.shape_count, shared=SHARED_COORDINATES,
+                box=self._walls_box)
 
     # -- drawing hypotheses -----------------------------------------------------------------
 
@@ -532,8 +537,9 @@ class ParticleFilter:
 
         Each visible reading's silhouette centre gives a ray; its bearing is drawn about the
         centre with the reading's noise and :data:`SILHOUETTE_OFFSET`. Where two cameras see
-        the object and their rays cross at :data:`MIN_CROSSING` or more, a hypothesis is at
-        the crossing of two drawn rays: the position is fixed to about the cameras' precision.
+        the object and their rays cross at :data:`MIN_CROSSING` or more on the table, a
+        hypothesis is at the crossing of two drawn rays: the position is fixed to about the
+        cameras' precision.
         With one such camera it is uniform along the stretch of its ray on the table. With
         none, anywhere on the table. Angle, velocity and spin come from the prior.
         """
@@ -553,6 +559,10 @@ class ParticleFilter:
             if len(rays) == 2:
                 crossing, ok = cross_rays(self.cameras[seen[0]], rays[0][0],
                                           self.cameras[seen[1]], rays[1][0])
+                # Rays of two readings that disagree (one clipped at its screen's edge) can
+                # cross off the table: those keep their point on the first ray's stretch.
+                ok &= ((box[0] <= crossing[:, 0]) & (crossing[:, 0] <= box[1])
+                       & (box[2] <= crossing[:, 1]) & (crossing[:, 1] <= box[3]))
                 x, y = np.where(ok, crossing[:, 0], x), np.where(ok, crossing[:, 1], y)
             return self._poses(x, y, velocity)
 

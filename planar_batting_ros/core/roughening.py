@@ -14,6 +14,13 @@ sharp camera such particles were all rejected, so the set could not move to foll
 it had left (with two cameras of noise 0.01, sets collapsed 0.1-0.2 m off the truth and stayed
 there). The floors keep a collapsed set from freezing.
 
+Given a box, the kernel is truncated to it: a jitter that would carry a centre of mass out of
+the box (beyond a wall) is not applied, and the particle stays where it was, since no state
+there has prior mass. A set spread over the table (after a drain) has a covariance of metres;
+without the box its jitter threw up to two thirds of a set beyond the walls, where no camera
+sees it (so "not visible" fits it best), and the physics of bodies on a wall's far side took a
+planner's look-ahead 40 s.
+
 ``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes Silverman's
 rule for a Gaussian kernel in d = 6 dimensions, ``scale = roughening * M^(-1/(d+4))`` over M
 hypotheses.
@@ -76,7 +83,8 @@ def _state(position, angle, velocity, angular_velocity, centre, i, row):
 
 
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
-            rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS))) -> None:
+            rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS)),
+            box=None) -> None:
     """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
 
     Parameters
@@ -92,6 +100,8 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
         count must be a multiple of it
     shared : indices of the coordinates the members of a group share; the others get a draw
         of their own per particle
+    box : (x_low, x_high, y_low, y_high) [m], or None; a particle whose jittered centre of
+        mass would be outside it keeps its state (a group sharing its position, as a whole)
     """
     if not len(particles):
         return
@@ -105,6 +115,10 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     own = [c for c in range(DIMENSIONS) if c not in shared]
     if group > 1 and own:
         jitter[:, own] = (rng.standard_normal((len(particles), DIMENSIONS)) @ factor.T)[:, own]
+    if box is not None:
+        x = particles.position[:, 0] + jitter[:, 0]
+        y = particles.position[:, 1] + jitter[:, 1]
+        jitter[(x < box[0]) | (x > box[1]) | (y < box[2]) | (y > box[3])] = 0.0
     particles.position += jitter[:, 0:2]
     particles.angle += jitter[:, 2]
     particles.velocity += jitter[:, 3:5]

@@ -286,6 +286,24 @@ def test_draws_from_one_cameras_reading_lie_on_its_ray_inside_the_table(centre):
     assert np.ptp(x) > 0.9 * reach
 
 
+def test_readings_whose_rays_cross_off_the_table_still_draw_hypotheses_on_it():
+    """Two readings that disagree: the side camera's ray and the overhead one's cross beyond
+    the right wall, at (10, 5). Fresh hypotheses stay on the table, on the first ray."""
+    pf = make_filter(seed=5)
+    side, overhead = WORLD.cameras
+    off_table = np.array([10.0, 5.0])
+    centres = [side.focal_length * (off_table[1] - side.center[1])
+               / (off_table[0] - side.center[0]),
+               overhead.focal_length * (off_table[0] - overhead.center[0])
+               / (overhead.center[1] - off_table[1])]
+    readings = [CameraReading(True, c - 0.03, c + 0.03) for c in centres]
+    x, y = pf.draw_from_readings(readings, 300, 0.0).position[::len(SHAPES)].T
+    x_lo, x_hi, y_lo, y_hi = WORLD.table_box()
+    assert np.all((x_lo <= x) & (x <= x_hi) & (y_lo <= y) & (y <= y_hi))
+    u = side.focal_length * (y - side.center[1]) / (x - side.center[0])
+    assert abs(np.median(u) - centres[0]) < 0.05
+
+
 def _stretch_on_table(u, camera, box):
     """Ends of each bearing's ray on the table: x where it crosses y_low and y_high."""
     x_lo, x_hi, y_lo, y_hi = box
@@ -479,3 +497,21 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
         f"roughening bandwidth {measured:.4f} per unit of the set's spread, Silverman's rule "
         f"gives {h:.4f} for {g} hypotheses")
     assert np.abs(relative - h * h * target).max() < 0.5 * h * h, relative.round(4)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
+    """After a drain neither camera sees anything and the set spreads over the table; every
+    hypothesis still above the drain stays within the walls and under the ceiling (beyond
+    them no camera sees it, so "not visible" would favour it, and the physics of a body on a
+    wall's far side took a planner's look-ahead 40 s)."""
+    pf, track = make_filter(seed), swinging_bat(seconds=4.0)
+    x_low, x_high, drain, ceiling = WORLD.table_box()
+    gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
+    resampled = 0
+    for k in range(1, 150):
+        resampled += bool(pf.update(gone, 0.02 * k, track).resampled)
+        x, y = pf.particles.position.T
+        beyond = (y >= drain) & ((x < x_low) | (x > x_high) | (y > ceiling))
+        assert not beyond.any(), f"{beyond.sum()} hypotheses beyond the walls at {0.02 * k} s"
+    assert resampled >= 10

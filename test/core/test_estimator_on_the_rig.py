@@ -104,7 +104,8 @@ def test_the_shape_posterior_leans_to_the_true_shape_three_seconds_after_the_ser
     frame to frame."""
     at_three = [t[np.argmin(np.abs(t[:, 1] - 3.0) + 1e3 * t[:, 5]), 4] for t in tables.values()]
     prior = 1.0 / runs[SEEDS[0]].estimator.shape_count
-    assert np.mean(at_three) >= max(0.5, 3 * prior), (
+    # (Two serves of four at 1.0 and two at 0.0 are a mean of 0.5 up to rounding.)
+    assert np.mean(at_three) >= max(0.5, 3 * prior) - 1e-9, (
         f"posterior on the true shape 3 s after the serve: {np.round(at_three, 3)} (prior "
         f"{prior:.3f})")
 

@@ -63,3 +63,27 @@ def test_a_group_shares_one_draw():
     jitter = (bodies.as_matrix() - before.as_matrix()).reshape(10, 7, 7)
     assert np.allclose(jitter, jitter[:, :1], atol=1e-15)
     assert not np.allclose(jitter[0], jitter[1])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_jitter_never_carries_a_centre_off_the_table(seed):
+    """A set spread over the whole table (as after a drain) has a covariance of metres; its
+    jitter keeps every centre of mass on the table, and moves the groups it can."""
+    rng = np.random.default_rng(seed)
+    box = (-0.3, 8.5, -5.0, 8.0)
+    groups, members = 40, 7
+    x = np.repeat(rng.uniform(box[0], box[1], groups), members)
+    y = np.repeat(rng.uniform(box[2], box[3], groups), members)
+    n = groups * members
+    bodies = BodyState.from_arrays(x, y, rng.uniform(-3, 3, n), rng.normal(0, 2, n),
+                                   rng.normal(0, 2, n), rng.normal(0, 1, n),
+                                   np.tile(np.arange(members), groups))
+    before = bodies.copy()
+    covariance = weighted_state_covariance(bodies, np.full(n, 1.0 / n))
+    roughen(bodies, covariance, 0.6, np.zeros(6), rng, group=members, shared=(0, 1, 3, 4),
+            box=box)
+    x, y = bodies.position.T
+    assert np.all((box[0] <= x) & (x <= box[1]) & (box[2] <= y) & (y <= box[3]))
+    moved = np.any(bodies.as_matrix() != before.as_matrix(), axis=1).reshape(groups, members)
+    assert np.all(moved == moved[:, :1])  # a group moves or stays as a whole
+    assert 0.2 < moved[:, 0].mean() < 1.0  # the box bit, and it did not freeze the set
