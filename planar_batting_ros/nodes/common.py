@@ -89,6 +89,8 @@ def refusals(publishers) -> str:
     total = sum(n for _, n in counts)
     detail = " (" + ", ".join(f"{t} {n}" for t, n in counts) + ")" if counts else ""
     return f", {total} samples refused{detail}"
+
+
 # How a parameter's type reads in an error. A double may be given as an integer (`rate:=50`,
 # as users type it): ROS would refuse that, so doubles are declared with dynamic typing and an
 # integer is converted here.

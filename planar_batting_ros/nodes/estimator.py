@@ -134,7 +134,7 @@ class Estimator(Node):
                                            "estimator/best_pose", SENSOR_QOS)
         self.marker_pub = tolerant_publisher(self, MarkerArray, "estimator/markers", SENSOR_QOS)
         self._outputs = (self.particles_pub, self.poses_pub, self.belief_pub, self.best_pub,
-                            self.marker_pub)
+                         self.marker_pub)
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         for index, name in enumerate(self.cameras):
             self.create_subscription(CameraSegment, segment_topic(name),
@@ -219,8 +219,7 @@ class Estimator(Node):
                   f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms, "
                   f"{self.filter.rejected_count} readings rejected, "
                   f"{self.filter.dropped_count} stamps dropped, {self.sync.late_count} "
-                  f"segments too late to fuse"
-                  f"{refusals(self._outputs)}",
+                  f"segments too late to fuse{refusals(self._outputs)}",
                   file=sys.stderr, flush=True)
 
 
