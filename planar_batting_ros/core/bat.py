@@ -10,6 +10,7 @@ moves each rollout with its own.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -91,6 +92,11 @@ class BatMotion:
     def _max_rate(self) -> np.ndarray:
         _, c1, c2, c3 = self._coefficients
         T = self.duration
+        if not any(isinstance(c, np.ndarray) and c.ndim for c in (c1, c2, c3)):
+            # One shared bat (the world's, the filter's): the same arithmetic on floats, as
+            # numpy's calls on scalars cost 0.1 ms a step, half a world step in flight.
+            vertex = min(max(-c2 / (3 * c3), 0.0), T) if c3 != 0 else 0.0
+            return max(abs(self.rate0), abs(self.rate1), abs(self.rate(vertex)))
         with np.errstate(divide="ignore", invalid="ignore"):
             vertex = np.where(c3 != 0, -c2 / (3 * np.where(c3 != 0, c3, 1.0)), 0.0)
         vertex = np.clip(vertex, 0.0, T)
@@ -103,6 +109,12 @@ class BatMotion:
 
 
 ROUNDING_RATE = 1e-12  # [rad/s] rates this small are rounding, not motion
+
+
+def _clip(value: float, low: float, high: float) -> float:
+    """np.clip on one float (NaN stays NaN), without numpy's 6 us a call: the joint steps 200
+    times a second in the world and 50 times a rollout second in the planner."""
+    return min(max(value, low), high)
 
 
 class JointFollower:
@@ -123,8 +135,8 @@ class JointFollower:
         self.config = config
         a = config.acceleration_limit
         self.theta = float(np.clip(theta, config.angle_min, config.angle_max))
-        up = np.sqrt(2 * a * (config.angle_max - self.theta))
-        down = np.sqrt(2 * a * (self.theta - config.angle_min))
+        up = math.sqrt(2 * a * (config.angle_max - self.theta))
+        down = math.sqrt(2 * a * (self.theta - config.angle_min))
         self.rate = float(np.clip(rate, -min(down, config.velocity_limit),
                                   min(up, config.velocity_limit)))
 
@@ -139,7 +151,7 @@ class JointFollower:
         slack = distance - 0.5 * rate * dt
         if slack >= -ROUNDING_RATE * dt:
             slack = max(slack, 0.0)
-            return a * (np.sqrt(0.25 * dt * dt + 2.0 * slack / a) - 0.5 * dt)
+            return a * (math.sqrt(0.25 * dt * dt + 2.0 * slack / a) - 0.5 * dt)
         return 2.0 * distance / dt - rate
 
     def _turning_bound(self, distance: float, rate: float, dt: float) -> float:
@@ -159,23 +171,23 @@ class JointFollower:
         a = cfg.acceleration_limit
         # A setpoint beyond a limit means "go to the limit": aiming past it would make the
         # approach and the braking bound fight, and the joint would chatter there.
-        error = float(np.clip(target_theta, cfg.angle_min, cfg.angle_max)) - self.theta
+        error = _clip(float(target_theta), cfg.angle_min, cfg.angle_max) - self.theta
         # Closing the error within one period where braking allows it keeps the joint from
         # chattering about the setpoint.
-        approach = np.sign(error) * min(np.sqrt(2 * a * abs(error)), abs(error) / dt)
-        desired = float(np.clip(target_rate + approach, -cfg.velocity_limit,
-                                cfg.velocity_limit))
+        sign = math.copysign(1.0, error) if error else 0.0
+        approach = sign * min(math.sqrt(2 * a * abs(error)), abs(error) / dt)
+        desired = _clip(target_rate + approach, -cfg.velocity_limit, cfg.velocity_limit)
         up, down = cfg.angle_max - self.theta, self.theta - cfg.angle_min
         desired = min(desired, self._end_rate_bound(up, self.rate, dt))
         desired = max(desired, -self._end_rate_bound(down, -self.rate, dt))
-        acceleration = float(np.clip((desired - self.rate) / dt, -a, a))
+        acceleration = _clip((desired - self.rate) / dt, -a, a)
         acceleration = min(acceleration, self._turning_bound(up, self.rate, dt))
         acceleration = max(acceleration, -self._turning_bound(down, -self.rate, dt))
         # At a limit with a rounding-level rate the turning bound is huge; the acceleration
         # limit still holds (the final clip of theta absorbs a rounding-level overshoot).
-        acceleration = float(np.clip(acceleration, -a, a))
+        acceleration = _clip(acceleration, -a, a)
         motion = BatMotion.constant_acceleration(self.theta, self.rate, acceleration, dt)
         # The clip only absorbs rounding: the bounds above keep theta1 within the limits.
-        self.theta = float(np.clip(motion.theta1, cfg.angle_min, cfg.angle_max))
+        self.theta = _clip(float(motion.theta1), cfg.angle_min, cfg.angle_max)
         self.rate = float(motion.rate1)
         return BatMotion(motion.theta0, motion.rate0, self.theta, self.rate, dt)

@@ -326,17 +326,18 @@ class Simulator:
             raise ValueError("impact noise needs a numpy.random.Generator")
         T = bat.duration
         body, feature = self._candidates(state, bat)
-        # Bodies that cannot touch anything fly the whole step at once; the event search runs
-        # on a compact copy of the others, so its cost scales with the contacts, not with N.
-        involved, body = _compact(body, len(state))
         closest = None
         if target is not None:
             closest = self.closest_approach(state.position, state.velocity, np.full(len(state), T),
                                             target)
+        if not len(body):
+            self.fly(state, T)
+            return StepResult(Impacts.concatenate([]), closest, 0.0)
+        # Bodies that cannot touch anything fly the whole step at once; the event search runs
+        # on a compact copy of the others, so its cost scales with the contacts, not with N.
+        involved, body = _compact(body, len(state))
         sub = state.take(involved)
         self.fly(state, T)
-        if not len(involved):
-            return StepResult(Impacts.concatenate([]), closest, 0.0)
         sub_bat = bat.take(involved) if np.ndim(bat.theta0) else bat
         result = self._step_in_contact(sub, sub_bat, body, feature, rng, sigma, target)
         state.put(involved, sub)
