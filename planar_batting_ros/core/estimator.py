@@ -65,7 +65,7 @@ import numpy as np
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
 from planar_batting_ros.core.config import CameraConfig, WorldConfig, require
-from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.joint_track import JointTrack, TracksPerBody
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import SCHEMES
@@ -298,10 +298,11 @@ class ParticleFilter:
 
     # -- one update -------------------------------------------------------------------------
 
-    def update(self, readings: Sequence[CameraReading | None], stamp: float, track: JointTrack
-               ) -> Belief | None:
+    def update(self, readings: Sequence[CameraReading | None], stamp: float, track: JointTrack,
+               predicted: bool = False) -> Belief | None:
         """Fold in the readings taken at ``stamp`` [s], one per camera of the world in its
         order (``None``: that camera's reading did not come; all ``None``: predict only).
+        ``predicted``: the set was already moved to ``stamp`` (by :func:`predict_together`).
 
         Returns the belief after the update, or ``None`` when the stamp was dropped (not after
         the previous one).
@@ -314,7 +315,10 @@ class ParticleFilter:
         elif not np.isfinite(stamp) or stamp <= self.time:
             self.dropped_count += 1
             return None
-        self._predict(stamp, track)
+        if predicted:
+            self.time = stamp
+        else:
+            self._predict(stamp, track)
         valid = [k for k, reading in enumerate(readings)
                  if reading is not None and self._valid(k, reading)]
         self.rejected_count += sum(r is not None for r in readings) - len(valid)
@@ -698,3 +702,24 @@ def _log_sum_exp(values: np.ndarray) -> float:
     if not np.isfinite(top):
         return top
     return top + math.log(float(np.exp(values - top).sum()))
+
+
+def predict_together(filters: Sequence[ParticleFilter], stamp: float,
+                     tracks: Sequence[JointTrack]) -> None:
+    """The prediction step of :meth:`ParticleFilter.update`, to ``stamp``, of several filters
+    at one time, each set moved by its own bat track, in one simulator call per step: a step
+    costs about as much for 5 bodies as for 500, and the information look-ahead moves a copy of
+    the set for each of its candidates. The filters share their time, configuration, simulator
+    and generator (the first's draws the impact noise); follow with ``update(...,
+    predicted=True)`` on each."""
+    first = filters[0]
+    if any(pf.time != first.time for pf in filters):
+        raise ValueError("filters predicted together must be at one time")
+    sets = [pf.particles for pf in filters]
+    together = BodyState.concatenate(sets)
+    first.simulator.step_through(together, TracksPerBody(tracks, [len(p) for p in sets]),
+                                 first.time, stamp, first.config.max_prediction_step, first.rng,
+                                 first.config.process_noise_stddev)
+    for pf, moved in zip(filters, together.split([len(p) for p in sets])):
+        pf.particles = moved
+

@@ -65,3 +65,23 @@ class JointTrack:
 
 def _interpolate(values: list[float], j: int, span: float, offset: float) -> float:
     return (values[j + 1] - values[j]) / span * offset + values[j]
+
+
+class TracksPerBody:
+    """Several bats' tracks as one bat per body: bodies stacked in ``counts`` (a run of
+    ``counts[i]`` bodies per track, in order) move with ``tracks[i]``, so one simulator call
+    moves sets that each follow a bat of their own (the information look-ahead's candidates)."""
+
+    def __init__(self, tracks, counts):
+        self.tracks = list(tracks)
+        self.counts = np.asarray(counts, dtype=np.intp)
+
+    def motion(self, start: float, end: float) -> BatMotion:
+        motions = [track.motion(start, end) for track in self.tracks]
+
+        def per_body(name):
+            return np.repeat([float(getattr(m, name)) for m in motions], self.counts)
+
+        return BatMotion(per_body("theta0"), per_body("rate0"), per_body("theta1"),
+                         per_body("rate1"), end - start)
+

@@ -36,6 +36,16 @@ class BodyState:
     def __len__(self) -> int:
         return len(self.angle)
 
+    @classmethod
+    def concatenate(cls, parts: list[BodyState]) -> BodyState:
+        """The bodies of ``parts``, in order, as one state (new arrays)."""
+        return cls(*(np.concatenate(arrays) for arrays in zip(*(p._arrays() for p in parts))))
+
+    def split(self, counts) -> list[BodyState]:
+        """The inverse of :meth:`concatenate`: consecutive states of ``counts`` bodies."""
+        edges = np.cumsum([0, *counts])
+        return [self.take(np.arange(a, b)) for a, b in zip(edges[:-1], edges[1:])]
+
     def copy(self) -> BodyState:
         return BodyState(self.position.copy(), self.angle.copy(), self.velocity.copy(),
                          self.angular_velocity.copy(), self.shape.copy())

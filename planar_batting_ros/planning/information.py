@@ -36,8 +36,8 @@ import numpy as np
 
 from planar_batting_ros.core.bat import JointFollower
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
-from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter, predict_together
+from planar_batting_ros.core.joint_track import JointTrack, TracksPerBody
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resampling import systematic_resample
 from planar_batting_ros.core.state import BodyState
@@ -85,7 +85,7 @@ class InformationLookahead:
         self.simulator = simulator
         self.rng = rng
         self.config = replace(estimator_config, initial_frames=0, max_injection=0.0)
-        self._filters: dict[int, ParticleFilter] = {}
+        self._filters: dict[tuple[int, int], ParticleFilter] = {}
 
     def thinned(self, particles: BodyState, weights: np.ndarray, max_hypotheses: int):
         """(particles, weights) with at most ``max_hypotheses`` whole pose hypotheses (module
@@ -101,12 +101,16 @@ class InformationLookahead:
         within = w[kept] / np.maximum(w[kept].sum(axis=1, keepdims=True), 1e-300)
         return particles.take(rows), (within / max_hypotheses).ravel()
 
-    def _fork(self, particles: BodyState, weights: np.ndarray, now: float) -> ParticleFilter:
-        n = len(particles)
-        if n not in self._filters:
-            self._filters[n] = ParticleFilter(replace(self.config, particle_count=n), self.world,
-                                              self.simulator, self.rng)
-        pf = self._filters[n]
+    def _fork(self, particles: BodyState, weights: np.ndarray, now: float,
+              candidate: int) -> ParticleFilter:
+        """Candidate ``candidate``'s filter copy (kept between decisions), set to the live
+        set."""
+        key = (len(particles), candidate)
+        if key not in self._filters:
+            self._filters[key] = ParticleFilter(
+                replace(self.config, particle_count=len(particles)), self.world,
+                self.simulator, self.rng)
+        pf = self._filters[key]
         pf.particles = particles.copy()
         w = np.asarray(weights, dtype=float)
         pf.log_weights = np.log(np.maximum(w / w.sum(), 1e-300))
@@ -122,27 +126,35 @@ class InformationLookahead:
                frame_period: float, noise_stddev: float,
                min_time: float = 0.0, max_hypotheses: int | None = None
                ) -> InformationDecision:
-        """Simulate each candidate (module docstring) and choose; arrays are not changed."""
+        """Simulate each candidate (module docstring) and choose; arrays are not changed.
+
+        The candidates run side by side: each frame, one simulator call moves every
+        candidate's hypothesised truth with its own bat, and one moves every candidate's set
+        (:func:`~planar_batting_ros.core.estimator.predict_together`); then each filter copy
+        weighs its own readings."""
         if max_hypotheses is not None:
             particles, weights = self.thinned(particles, weights, max_hypotheses)
         frames = max(1, round(lookahead / frame_period))
         times = now + frame_period * np.arange(1, frames + 1)
         entropies = np.full((len(omegas), frames), np.inf)
         shapes = self.simulator.shapes
-        step = self.config.max_prediction_step
-        for c, omega in enumerate(omegas):
-            track = predicted_track(self.world, joint_state, now, amplitude, omega, lookahead)
-            pf = self._fork(particles, weights, now)
-            body = truth.copy()
-            previous = now
-            for f, t in enumerate(times):
-                self.simulator.step_through(body, track, previous, t, step, self.rng,
-                                            noise_stddev)
-                previous = t
-                in_play = bool(self.simulator.in_play(body)[0])
-                readings = camera_readings(shapes, body if in_play else None, self.world,
+        tracks = [predicted_track(self.world, joint_state, now, amplitude, omega, lookahead)
+                  for omega in omegas]
+        filters = [self._fork(particles, weights, now, c) for c in range(len(omegas))]
+        truths = BodyState.concatenate([truth] * len(omegas))
+        truth_tracks = TracksPerBody(tracks, [len(truth)] * len(omegas))
+        previous = now
+        for f, t in enumerate(times):
+            self.simulator.step_through(truths, truth_tracks, previous, t,
+                                        self.config.max_prediction_step, self.rng, noise_stddev)
+            predict_together(filters, float(t), tracks)
+            previous = t
+            in_play = self.simulator.in_play(truths)
+            for c, (pf, track) in enumerate(zip(filters, tracks)):
+                body = truths.take([c]) if in_play[c] else None
+                readings = camera_readings(shapes, body, self.world,
                                            [self.rng] * len(self.world.cameras))
-                belief = fold_in(pf, readings, float(t), track)
+                belief = fold_in(pf, readings, float(t), track, predicted=True)
                 if belief is not None:
                     entropies[c, f] = belief.entropy
         allowed = times - now >= min_time - 1e-9

@@ -36,6 +36,9 @@ def camera_readings(shapes: ShapeCatalog, body: BodyState | None, world: WorldCo
     return readings
 
 
-def fold_in(pf: ParticleFilter, readings, stamp: float, track: JointTrack) -> Belief | None:
-    """One filter update with the readings of one stamp (from :func:`camera_readings`)."""
-    return pf.update(readings, stamp, track)
+def fold_in(pf: ParticleFilter, readings, stamp: float, track: JointTrack,
+            predicted: bool = False) -> Belief | None:
+    """One filter update with the readings of one stamp (from :func:`camera_readings`);
+    ``predicted``: the set is already at ``stamp``
+    (:func:`~planar_batting_ros.core.estimator.predict_together`)."""
+    return pf.update(readings, stamp, track, predicted)

@@ -1,16 +1,26 @@
 """The information look-ahead's thinning of a large set: whole pose hypotheses, drawn by weight;
-a set of the paper's size is used as it is."""
+a set of the paper's size is used as it is. Its candidates' sets, predicted in one simulator
+call, move as each would alone."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.estimator import SHARED_COORDINATES, EstimatorConfig
+from planar_batting_ros.core.estimator import (
+    SHARED_COORDINATES,
+    EstimatorConfig,
+    ParticleFilter,
+    predict_together,
+)
+from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
+from planar_batting_ros.experiments.lockstep import sinusoid
 from planar_batting_ros.planning.information import InformationLookahead
 from planar_batting_ros.planning.planner import PlannerConfig
 
@@ -69,3 +79,51 @@ def test_a_set_of_the_papers_size_is_used_as_it_is():
     thin, thin_w = ahead.thinned(particles, weights, PlannerConfig().lookahead_hypotheses)
     assert thin is particles and thin_w is weights
     assert ahead.rng.bit_generator.state == before  # no draw: the decisions are unchanged
+
+
+def swinging_bat(omega: float, seconds: float) -> JointTrack:
+    """The measured track of the joint swinging A sin(omega t) over its whole range."""
+    command = sinusoid(WORLD.bat.angle_max, omega)
+    track = JointTrack(horizon=math.inf)
+    for k in range(round(seconds / 0.005) + 1):
+        track.add(0.005 * k, *command(0.005 * k))
+    return track
+
+
+def test_sets_predicted_together_move_exactly_as_each_would_alone():
+    """The look-ahead moves one filter copy per candidate bat in one simulator call
+    (predict_together): without impact noise every set must end where its own prediction takes
+    it, bit for bit, through bat and wall impacts with each set's bat swinging differently.
+    A bat handed to the wrong set's bodies, or the sets stacked in one order and split in
+    another, moves them elsewhere."""
+    rng = np.random.default_rng(5)
+    bat = WORLD.bat
+    tracks = [swinging_bat(omega, 2.0) for omega in (0.0, 1.5, 4.0)]
+    config = EstimatorConfig(particle_count=70, process_noise_stddev=0.0)
+    alone, together = [], []
+    for c in range(len(tracks)):
+        # Bodies falling onto the bat's reach and towards the side walls.
+        n = config.particle_count
+        start = BodyState.from_arrays(
+            rng.uniform(1.0, 0.9 * bat.length, n), rng.uniform(0.3, 2.0, n),
+            rng.uniform(-np.pi, np.pi, n), rng.normal(0.0, 2.0, n), rng.normal(-1.0, 1.0, n),
+            rng.normal(0.0, 2.0, n), np.arange(n) % MEMBERS)
+        for runs in (alone, together):
+            pf = ParticleFilter(config, WORLD, SIMULATOR, np.random.default_rng(c))
+            pf.initialize(0.0, 0.0)
+            pf.particles = start.copy()
+            runs.append(pf)
+    impacts = 0
+    for t in np.arange(1, 41) * 0.04:
+        for pf, track in zip(alone, tracks):
+            pf.update([None] * len(WORLD.cameras), float(t), track)
+        before = BodyState.concatenate([pf.particles for pf in together]).velocity.copy()
+        predict_together(together, float(t), tracks)
+        for pf, track in zip(together, tracks):
+            pf.update([None] * len(WORLD.cameras), float(t), track, predicted=True)
+        after = BodyState.concatenate([pf.particles for pf in together]).velocity
+        impacts += int(np.sum(np.abs(after - before - np.asarray(WORLD.gravity) * 0.04) > 1e-9))
+    assert impacts > 20, "too few impacts to test"
+    for mine, theirs in zip(together, alone):
+        np.testing.assert_array_equal(mine.particles.as_matrix(), theirs.particles.as_matrix())
+        assert mine.time == theirs.time
