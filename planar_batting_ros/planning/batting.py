@@ -59,6 +59,9 @@ from planar_batting_ros.planning.strike import planning_limits
 
 MISS_COST = 100.0  # [m^2] cost of an action whose object never meets the bat (10 m from goal)
 REACH_MARGIN = 0.02  # [s] the strike must be reachable this much before the contact
+# Nelder-Mead's tolerances in (angle [rad], rate [rad/s]) and in the cost [m^2]: the polish
+# mostly stops at its evaluation budget first.
+POLISH_TOLERANCES = {"xatol": 1e-3, "fatol": 1e-6}
 
 
 @dataclass
@@ -390,13 +393,15 @@ class _Lockstep:
     """The rendezvous of :func:`minimize_in_lockstep`: points are collected until every live
     optimization has asked for one, then evaluated in one batch."""
 
-    def __init__(self, batch, count: int):
+    def __init__(self, batch, count: int, known: dict[tuple[int, bytes], float] | None = None):
         self.batch = batch
         self.condition = threading.Condition()
         self.pending: dict[int, np.ndarray] = {}
         self.values: dict[int, float] = {}
         self.active = count
         self.error: BaseException | None = None
+        # Values evaluated beforehand, by (row, the point's bytes): answered without a round.
+        self.known = known or {}
 
     def _flush(self) -> None:  # with the condition held
         if not self.pending or len(self.pending) < self.active:
@@ -412,8 +417,12 @@ class _Lockstep:
 
     def objective(self, row: int):
         def f(x):
+            point = np.array(x, dtype=float)
+            value = self.known.get((row, point.tobytes()))
+            if value is not None:
+                return value
             with self.condition:
-                self.pending[row] = np.array(x, dtype=float)
+                self.pending[row] = point
                 self._flush()
                 while row not in self.values and self.error is None:
                     self.condition.wait()
@@ -436,20 +445,30 @@ def minimize_in_lockstep(batch, starts: np.ndarray, scale: np.ndarray, bounds,
     in threads in lockstep: each round, the points all live optimizations ask for are
     evaluated together by ``batch(rows (B,), points (B, 2)) -> (B,) values``. Each optimization
     sees exactly the values it would alone, so the result does not depend on the threads'
-    timing. ``scale`` (2,) sizes the initial simplex. Returns (R, 2) minimizers."""
-    lockstep = _Lockstep(batch, len(starts))
-    out = np.array(starts, dtype=float)
+    timing. ``scale`` (2,) sizes the initial simplex. Returns (R, 2) minimizers.
+
+    Every optimization first evaluates its initial simplex, one vertex a call: all the
+    simplexes' vertices are evaluated beforehand in one batch, which saves two rounds of the
+    polish's six."""
     low, high = np.array(bounds, dtype=float).T
+    starts = np.asarray(starts, dtype=float)
+    simplexes = np.clip(np.stack([starts, starts + [scale[0], 0.0], starts + [0.0, scale[1]]],
+                                 axis=1), low, high)  # (R, 3, 2)
+    rows = np.repeat(np.arange(len(starts)), 3)
+    points = simplexes.reshape(-1, 2)
+    known = {(int(r), point.tobytes()): float(v)
+             for r, point, v in zip(rows, points, batch(rows, points))}
+    lockstep = _Lockstep(batch, len(starts), known)
+    out = np.array(starts, dtype=float)
 
     def run(row):
         error = None
         try:
-            simplex = np.clip(np.array([starts[row], starts[row] + [scale[0], 0.0],
-                                        starts[row] + [0.0, scale[1]]]), low, high)
+            simplex = simplexes[row]
             result = minimize(lockstep.objective(row), starts[row], method="Nelder-Mead",
                               bounds=bounds, options={"maxfev": evaluations,
                                                       "initial_simplex": simplex,
-                                                      "xatol": 1e-3, "fatol": 1e-6})
+                                                      **POLISH_TOLERANCES})
             out[row] = result.x
         except Exception as caught:
             error = caught

@@ -1,12 +1,17 @@
-"""Batting to the goal: the planner's strikes executed by the bat controller in the rig."""
+"""Batting to the goal: the planner's strikes executed by the bat controller in the rig, and the
+lockstep polish that finds them."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import minimize
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, SimulatedRig
+from planar_batting_ros.planning.batting import POLISH_TOLERANCES, minimize_in_lockstep
 from planar_batting_ros.planning.controller import BatController
 from planar_batting_ros.planning.planner import Planner
 
@@ -64,3 +69,40 @@ def test_best_particle_batting_of_known_serves():
     print("planned closest [m]:", np.round(np.sqrt(expected), 3).tolist())
     assert np.sum(np.sqrt(expected) < DELTA) >= 6
     assert np.sum(closest < DELTA) >= 3
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), rows=st.integers(1, 6), evaluations=st.integers(1, 12))
+def test_the_lockstep_polish_finds_what_each_nelder_mead_finds_alone(seed, rows, evaluations):
+    """Eq. (12)'s n polishes run in lockstep, each round's points in one batch of rollouts, the
+    initial simplexes all in the first: each must end exactly where scipy's Nelder-Mead alone
+    ends on its own objective, within its budget of evaluations, and the rounds are fewer than
+    one optimization's evaluations (a batch of every row's point)."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-1.0, 1.0, (rows, 2))
+    bounds = [(-0.6, 0.6), (-1.0, 1.0)]
+    low, high = np.array(bounds).T
+
+    def cost(row, x):  # a bumpy bowl per row, its minimum possibly beyond the bounds
+        return float(np.sum((x - centres[row]) ** 2 * [1.0, 3.0]) + 0.1 * np.sin(9.0 * x[0]))
+
+    batches, evaluated = [], np.zeros(rows, dtype=int)
+
+    def batch(batch_rows, points):
+        batches.append(len(batch_rows))
+        np.add.at(evaluated, batch_rows, 1)
+        return np.array([cost(r, x) for r, x in zip(batch_rows, points)])
+
+    starts, scale = rng.uniform(low, high, (rows, 2)), np.array([0.3, 0.4])
+    found = minimize_in_lockstep(batch, starts, scale, bounds, evaluations)
+    for row in range(rows):
+        simplex = np.clip([starts[row], starts[row] + [scale[0], 0.0],
+                           starts[row] + [0.0, scale[1]]], low, high)
+        alone = minimize(lambda x, r=row: cost(r, x), starts[row], method="Nelder-Mead",
+                         bounds=bounds, options={"maxfev": evaluations,
+                                                 "initial_simplex": simplex,
+                                                 **POLISH_TOLERANCES})
+        np.testing.assert_array_equal(found[row], alone.x)
+    assert np.all(evaluated <= max(evaluations, 3) + 1)
+    assert len(batches) <= max(evaluations - 2, 1)
+
