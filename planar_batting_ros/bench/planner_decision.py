@@ -10,7 +10,10 @@ each, the planner of ``--strategy`` makes both of its decisions from scratch: th
 §V-B (grid, Nelder-Mead polish and, for B, Eq. (12) over its noise samples) and the information
 look-ahead of §V-A. Printed: median, 95th percentile and maximum of each, and of a closed-loop
 decision as the cycle makes them (one look-ahead and one strike, plus one re-plan of the
-strike, per bat). The machine is shared: the figures are for this run on this machine.
+strike, per bat). The machine is shared: the figures are for this run on this machine, and
+each is also given in units of a baseline measured between the decisions, the filter's
+prediction of its set over one camera frame (one ``Simulator.step`` of every particle with the
+measured bat), so that runs on a loaded machine compare.
 """
 
 from __future__ import annotations
@@ -22,7 +25,9 @@ import time
 
 import numpy as np
 
+from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig, load_world_config
+from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.experiments.batting import estimator_for
 from planar_batting_ros.experiments.lockstep import run_lockstep, sinusoid
 from planar_batting_ros.planning.planner import Planner
@@ -46,10 +51,28 @@ def collect_states(world: WorldConfig, particles: int, count: int, seed: int):
     return [(b, p, w, history.state_at(t), t) for b, p, w, t in kept]
 
 
-def summary(label: str, seconds: list[float]) -> str:
-    s = np.asarray(seconds) * 1e3
-    return (f"{label:<28} n={len(s):3d}  median {np.median(s):7.1f} ms  "
-            f"p95 {np.percentile(s, 95):7.1f} ms  max {s.max():7.1f} ms")
+def summary(label: str, seconds: list[float], unit: float) -> str:
+    """One line: median, p95 and max in ms and (in brackets) in units of ``unit`` [s]."""
+    s = np.asarray(seconds)
+    figures = [np.median(s), np.percentile(s, 95), s.max()]
+    in_ms = "  ".join(f"{name} {v * 1e3:7.1f} ms"
+                      for name, v in zip(("median", "p95", "max"), figures))
+    in_units = " / ".join(f"{v / unit:.0f}" for v in figures)
+    return f"{label:<30} n={len(s):3d}  {in_ms}  ({in_units} baselines)"
+
+
+def prediction_step(simulator: Simulator, particles, seed: int, repeats: int = 5) -> float:
+    """The baseline [s]: one camera frame's prediction of the set (module docstring), the
+    fastest of ``repeats``."""
+    period = 1.0 / simulator.config.cameras[0].rate
+    rng = np.random.default_rng(seed)
+    times = []
+    for _ in range(repeats):
+        state = particles.copy()
+        started = time.perf_counter()
+        simulator.step(state, BatMotion(0.0, 0.3, 0.3 * period, 0.3, period), rng)
+        times.append(time.perf_counter() - started)
+    return min(times)
 
 
 def main(argv=None) -> int:
@@ -64,8 +87,9 @@ def main(argv=None) -> int:
     states = collect_states(world, args.particles, args.states, args.seed)
     planner = Planner(args.strategy, world, estimator_for(world, args.particles),
                       rng=np.random.default_rng(args.seed))
-    strikes, looks = [], []
+    strikes, looks, baselines = [], [], []
     for belief, particles, weights, joint, now in states:
+        baselines.append(prediction_step(planner.simulator, particles, args.seed))
         started = time.perf_counter()
         planner.plan_strike(planner.strike_bodies(belief, particles, weights), joint, now)
         strikes.append(time.perf_counter() - started)
@@ -74,9 +98,11 @@ def main(argv=None) -> int:
         looks.append(time.perf_counter() - started)
     print(f"strategy {args.strategy}, {len(states)} states, {args.particles} particles "
           f"({len(states[0][1]) if states else 0} in the set)")
-    print(summary("strike (§V-B)", strikes))
-    print(summary("information look-ahead (§V-A)", looks))
-    print(summary("all decisions", strikes * 2 + looks))
+    unit = float(np.median(baselines))
+    print(f"baseline: the set's prediction over one camera frame, median {unit * 1e3:.2f} ms")
+    print(summary("strike (§V-B)", strikes, unit))
+    print(summary("information look-ahead (§V-A)", looks, unit))
+    print(summary("all decisions", strikes * 2 + looks, unit))
     return 0
 
 
