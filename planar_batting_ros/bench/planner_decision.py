@@ -10,10 +10,10 @@ each, the planner of ``--strategy`` makes both of its decisions from scratch: th
 §V-B (grid, Nelder-Mead polish and, for B, Eq. (12) over its noise samples) and the information
 look-ahead of §V-A. Printed: median, 95th percentile and maximum of each, and of a closed-loop
 decision as the cycle makes them (one look-ahead and one strike, plus one re-plan of the
-strike, per bat). The machine is shared: the figures are for this run on this machine, and
-each is also given in units of a baseline measured between the decisions, the filter's
-prediction of its set over one camera frame (one ``Simulator.step`` of every particle with the
-measured bat), so that runs on a loaded machine compare.
+strike, per bat). The machine is shared: the figures are for this run on this machine. Each is
+the decision's wall time, and in brackets its CPU time (the process's, all threads), which
+waiting for a loaded machine's cores does not inflate, so that runs on a loaded machine
+compare.
 """
 
 from __future__ import annotations
@@ -25,9 +25,7 @@ import time
 
 import numpy as np
 
-from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig, load_world_config
-from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.experiments.batting import estimator_for
 from planar_batting_ros.experiments.lockstep import run_lockstep, sinusoid
 from planar_batting_ros.planning.planner import Planner
@@ -51,28 +49,24 @@ def collect_states(world: WorldConfig, particles: int, count: int, seed: int):
     return [(b, p, w, history.state_at(t), t) for b, p, w, t in kept]
 
 
-def summary(label: str, seconds: list[float], unit: float) -> str:
-    """One line: median, p95 and max in ms and (in brackets) in units of ``unit`` [s]."""
-    s = np.asarray(seconds)
-    figures = [np.median(s), np.percentile(s, 95), s.max()]
-    in_ms = "  ".join(f"{name} {v * 1e3:7.1f} ms"
-                      for name, v in zip(("median", "p95", "max"), figures))
-    in_units = " / ".join(f"{v / unit:.0f}" for v in figures)
-    return f"{label:<30} n={len(s):3d}  {in_ms}  ({in_units} baselines)"
+def summary(label: str, wall: list[float], cpu: list[float]) -> str:
+    """One line: median, p95 and max of the wall times [s], and (in brackets) of the CPU
+    times [s], in ms."""
+    def figures(seconds):
+        s = np.asarray(seconds) * 1e3
+        return np.median(s), np.percentile(s, 95), s.max()
+
+    in_ms = "  ".join(f"{name} {v:7.1f} ms"
+                      for name, v in zip(("median", "p95", "max"), figures(wall)))
+    in_cpu = " / ".join(f"{v:.0f}" for v in figures(cpu))
+    return f"{label:<30} n={len(wall):3d}  {in_ms}  (CPU {in_cpu} ms)"
 
 
-def prediction_step(simulator: Simulator, particles, seed: int, repeats: int = 5) -> float:
-    """The baseline [s]: one camera frame's prediction of the set (module docstring), the
-    fastest of ``repeats``."""
-    period = 1.0 / simulator.config.cameras[0].rate
-    rng = np.random.default_rng(seed)
-    times = []
-    for _ in range(repeats):
-        state = particles.copy()
-        started = time.perf_counter()
-        simulator.step(state, BatMotion(0.0, 0.3, 0.3 * period, 0.3, period), rng)
-        times.append(time.perf_counter() - started)
-    return min(times)
+def timed(call):
+    """(wall, CPU) seconds of ``call()``; the CPU time is the process's, all threads."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    call()
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
 def main(argv=None) -> int:
@@ -87,22 +81,17 @@ def main(argv=None) -> int:
     states = collect_states(world, args.particles, args.states, args.seed)
     planner = Planner(args.strategy, world, estimator_for(world, args.particles),
                       rng=np.random.default_rng(args.seed))
-    strikes, looks, baselines = [], [], []
+    strikes, looks = [], []
     for belief, particles, weights, joint, now in states:
-        baselines.append(prediction_step(planner.simulator, particles, args.seed))
-        started = time.perf_counter()
-        planner.plan_strike(planner.strike_bodies(belief, particles, weights), joint, now)
-        strikes.append(time.perf_counter() - started)
-        started = time.perf_counter()
-        planner.plan_information(belief, particles, weights, joint, now)
-        looks.append(time.perf_counter() - started)
+        strikes.append(timed(lambda: planner.plan_strike(
+            planner.strike_bodies(belief, particles, weights), joint, now)))
+        looks.append(timed(lambda: planner.plan_information(belief, particles, weights, joint,
+                                                            now)))
     print(f"strategy {args.strategy}, {len(states)} states, {args.particles} particles "
           f"({len(states[0][1]) if states else 0} in the set)")
-    unit = float(np.median(baselines))
-    print(f"baseline: the set's prediction over one camera frame, median {unit * 1e3:.2f} ms")
-    print(summary("strike (§V-B)", strikes, unit))
-    print(summary("information look-ahead (§V-A)", looks, unit))
-    print(summary("all decisions", strikes * 2 + looks, unit))
+    for label, times in (("strike (§V-B)", strikes), ("information look-ahead (§V-A)", looks),
+                         ("all decisions", strikes * 2 + looks)):
+        print(summary(label, [w for w, _ in times], [c for _, c in times]))
     return 0
 
 
