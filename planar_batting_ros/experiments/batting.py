@@ -44,6 +44,7 @@ from planar_batting_ros.core.config import WorldConfig, load_world_config
 from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.rig import GOAL_PASS, IMPACT_BAT, IMPACT_WALL, SimulatedRig
+from planar_batting_ros.core.warm_up import compile_kernels
 from planar_batting_ros.errors import ConfigError, exit_with
 from planar_batting_ros.planning.planner import Planner, PlannerConfig
 from planar_batting_ros.planning.readings import camera_readings, fold_in
@@ -118,6 +119,10 @@ def _controller(bat_config):
 
 def run_trial(spec: TrialSpec, controller_factory=None) -> TrialResult:
     """One trial of one strategy, in lockstep (module docstring)."""
+    # Compiled (or loaded from numba's cache) before the clock starts: in a checkout without
+    # the cache, each worker's first trial compiled the kernels inside its first decisions,
+    # which the trials file then showed as decisions of 100 s.
+    compile_kernels()
     started = time.perf_counter()
     world = spec.world
     world_seed, camera_seed, filter_seed, planner_seed = trial_seeds(spec.seed, spec.trial)
