@@ -1,12 +1,14 @@
-"""The particle filter: the posterior the long way, the first prior, prediction through a swinging
-bat's impacts, roughening's bandwidth, summaries, bad data and fresh hypotheses (its accuracy on
-the rig is test_estimator_on_the_rig.py)."""
+"""The particle filter: the posterior the long way (at once and in tempered steps), the first
+prior, prediction through a swinging bat's impacts, roughening's bandwidth, summaries, bad data
+and fresh hypotheses (its accuracy on the rig is test_estimator_on_the_rig.py)."""
 
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.stats import kstest, multivariate_normal
 
 from planar_batting_ros.core import camera as camera_model
@@ -146,6 +148,62 @@ def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame)
     belief = pf.update(readings, stamps[-1], track)
     assert_belief_is_that_of(belief, *expected_posterior(pf, prior, log_prior, start,
                                                          stamps[-1], track, readings))
+
+
+def resolution_at(point):
+    """The coarsest of the cameras' single-reading resolutions across their lines of sight at
+    ``point`` (2,) [m]: endpoint noise times depth over focal length."""
+    return max(camera.noise_stddev * float(np.dot(np.subtract(point, camera.center), camera.axis))
+               / camera.focal_length for camera in WORLD.cameras)
+
+
+def shape_posterior(particles, w):
+    return np.bincount(particles.shape, weights=w, minlength=len(SHAPES))
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
+    """Progressive correction applies a frame too sharp for the set in steps, resampling
+    between them. Without roughening a step only copies pose hypotheses by their weights (each
+    with its members' weights within it), so the posterior is still prior x likelihood up to
+    the resampling's noise: the shape evidence that earlier frames left in the prior survives
+    the steps. The prior here favours a few shapes (Dirichlet weights within each hypothesis)
+    and spreads its poses a few readings' resolution about the object, so that the frame leaves
+    fewer than ``resample_threshold * G`` effective hypotheses; the likelihood alone would give
+    another shape posterior."""
+    rng = np.random.default_rng(seed)
+    g, s = 1000, len(SHAPES)
+    pf = make_filter(particle_count=g * s, seed=seed, roughening=0.0, process_noise_stddev=0.0,
+                     initial_injection=0.0)
+    assert pf.config.tempering_stages > 1, "progressive correction is on by default"
+    track = still_bat()
+    truth = FLYING.copy()
+    truth[2], truth[6] = rng.uniform(-np.pi, np.pi), rng.integers(0, s)
+    spread = 2.0 * resolution_at(truth[:2])
+    x, y = (truth[k] + spread * rng.standard_normal(g) for k in range(2))
+    prior = BodyState.from_arrays(np.repeat(x, s), np.repeat(y, s),
+                                  rng.uniform(-np.pi, np.pi, g * s), truth[3], truth[4],
+                                  truth[5], np.tile(np.arange(s), g))
+    log_prior = np.tile(np.log(rng.dirichlet(np.full(s, 0.5))), g) - math.log(g)
+    pf.initialize(0.0, 0.0)
+    pf.particles, pf.log_weights = prior.copy(), log_prior.copy()
+    stamp = pf.config.max_prediction_step
+    body = BodyState.from_matrix(truth)
+    Simulator(WORLD, SHAPES).step_through(body, track, 0.0, stamp, stamp, None, 0.0)
+    readings = readings_of(body.as_matrix()[0], rng)
+    moved, w = expected_posterior(pf, prior, log_prior, 0.0, stamp, track, readings)
+    _, likelihood_alone = expected_posterior(pf, prior, np.full(g * s, -math.log(g * s)), 0.0,
+                                             stamp, track, readings)
+    exact, forgetful = shape_posterior(moved, w), shape_posterior(moved, likelihood_alone)
+    poses = w.reshape(g, s).sum(axis=1)
+    assume(1.0 / np.sum(poses ** 2) < pf.config.resample_threshold * g)  # a sharp frame
+    assume(0.5 * np.abs(forgetful - exact).sum() > 0.15)  # a prior that matters
+    belief = pf.update(readings, stamp, track)
+    error = 0.5 * np.abs(belief.shape_probability - exact).sum()  # total variation
+    assert error < 0.05, (
+        f"shape posterior {belief.shape_probability.round(3)}, prior x likelihood gives "
+        f"{exact.round(3)}, the likelihood alone {forgetful.round(3)}")
 
 
 def test_the_first_prior_is_uniform_over_the_free_table_with_every_shape_on_each_pose():

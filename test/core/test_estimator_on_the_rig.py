@@ -6,7 +6,8 @@ run's figures.
 
 Four runs of 6.5 s at N = 700 (100 hypotheses): the first serve flies and meets the bat
 (three of them within 3 s), is taken off the table at 3 s and a new object is served 2 s
-later. Two more runs kidnap the object in flight (another served elsewhere at once).
+later. Two more runs kidnap the object in flight (another served elsewhere at once), and four
+short ones start with the whole set settled beside the object.
 """
 
 import dataclasses
@@ -18,6 +19,7 @@ import pytest
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import EstimatorConfig
 from planar_batting_ros.core.rig import IMPACT_BAT, SERVE
+from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.experiments.lockstep import run_lockstep
 
 WORLD = WorldConfig()
@@ -147,3 +149,38 @@ def test_an_object_kidnapped_in_flight_is_found_again():
         assert np.median(window) <= 4 * RESOLUTION, (
             f"seed {seed}: 1-1.5 s after the object jumped {jump:.2f} m the median error is "
             f"{np.median(window):.3f} m: it was not found again")
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_set_settled_off_the_object_finds_it_again(seed):
+    """The whole set put a few readings' resolution beside the object in flight, with its
+    velocity, right after the first frame (the first frames' seeding from the readings off, so
+    nothing else is near): it flies beside the object and explains the readings equally poorly
+    frame after frame, so the long-term likelihood average learns the poor fit and augmented
+    MCL's ratio hardly falls. Its best particle's misfit still says the set is lost: 0.25-0.75 s
+    later the filter holds the object within one reading's resolution."""
+    offset = 3.0 * RESOLUTION * np.array([1.0, -1.0]) / math.sqrt(2.0)
+    placed = []
+
+    def settle_off(frame, pf):
+        if placed or frame.truth is None:
+            return
+        row = frame.truth.copy()
+        row[:2] += offset
+        n, s = len(pf.particles), pf.shape_count
+        pf.particles = BodyState.from_matrix(np.tile(row, (n, 1)))
+        pf.particles.shape[:] = np.tile(np.arange(s), n // s)
+        pf.log_weights = np.full(n, -math.log(n))
+        placed.append(frame.time)
+
+    config = EstimatorConfig(particle_count=PARTICLES, initial_injection=0.0)
+    run = run_lockstep(WORLD, config, 1.0, seed, on_frame=settle_off)
+    table = frame_table(run)
+    since = table[:, 0] - placed[0]
+    assert table[since > 0][0, 2] > 2.5 * RESOLUTION, "the set did not start off the object"
+    window = table[(since >= 0.25) & (since <= 0.75), 2]
+    assert len(window) >= 20
+    assert np.median(window) <= RESOLUTION, (
+        f"seed {seed}: 0.25-0.75 s after the set settled {np.hypot(*offset):.3f} m off the "
+        f"object the median error is {np.median(window):.3f} m; the cameras resolve "
+        f"{RESOLUTION:.4f} m a reading")
