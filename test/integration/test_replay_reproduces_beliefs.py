@@ -81,8 +81,13 @@ def test_replaying_a_run_into_the_estimator_reproduces_its_beliefs(ros_graph, rc
 
     replayed = []
     node.destroy_subscription(beliefs)
-    node.create_subscription(Belief, "/estimator/belief", replayed.append, DEEP, raw=True)
+    replayed_beliefs = node.create_subscription(Belief, "/estimator/belief", replayed.append,
+                                                DEEP, raw=True)
     ros_graph.start_executable("estimator", ESTIMATOR, name="estimator on the replay")
+    # The replay waits for the estimator's readers; this reader of its beliefs must have matched
+    # its publisher too, or the first beliefs go to no one (a CI run lost them so).
+    spin_until(rclpy_node, ros_graph, lambda: replayed_beliefs.get_publisher_count() >= 1, 90,
+               "the replayed estimator's publisher", running=["estimator on the replay"])
     waits = ", ".join([*(f"{t}=1" for t in SEGMENTS), "/joint_states=1"])
     replay = ros_graph.start("replay", [
         executable_path("planar-batting"), "replay", str(tmp_path / "run"), "--rate", "0.5",
