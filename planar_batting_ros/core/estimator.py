@@ -453,9 +453,7 @@ class ParticleFilter:
         self._roughen(kept, covariance)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)
-            kept = BodyState(*(np.concatenate([getattr(kept, f), getattr(fresh, f)])
-                               for f in ("position", "angle", "velocity", "angular_velocity",
-                                         "shape")))
+            kept = BodyState.concatenate([kept, fresh])
             within = np.concatenate([within, np.full(injected * s, -math.log(s))])
         self.particles = kept
         self.log_weights = within - math.log(g)
@@ -716,10 +714,10 @@ def predict_together(filters: Sequence[ParticleFilter], stamp: float,
     if any(pf.time != first.time for pf in filters):
         raise ValueError("filters predicted together must be at one time")
     sets = [pf.particles for pf in filters]
+    counts = [len(p) for p in sets]
     together = BodyState.concatenate(sets)
-    first.simulator.step_through(together, TracksPerBody(tracks, [len(p) for p in sets]),
-                                 first.time, stamp, first.config.max_prediction_step, first.rng,
+    first.simulator.step_through(together, TracksPerBody(tracks, counts), first.time, stamp,
+                                 first.config.max_prediction_step, first.rng,
                                  first.config.process_noise_stddev)
-    for pf, moved in zip(filters, together.split([len(p) for p in sets])):
+    for pf, moved in zip(filters, together.split(counts)):
         pf.particles = moved
-

@@ -144,9 +144,7 @@ def free_flight(free: Simulator, start: BodyState, step: float, horizon: float) 
         t += step
         if np.all(state.position[:, 1] < floor):
             break
-    stacked = BodyState(*(np.concatenate([getattr(x, f) for x in states]) for f in (
-        "position", "angle", "velocity", "angular_velocity", "shape")))
-    return FreeFlight(stacked, np.array(impacts).reshape(-1, p), step, p)
+    return FreeFlight(BodyState.concatenate(states), np.array(impacts).reshape(-1, p), step, p)
 
 
 def hit_times(simulator: Simulator, flight: FreeFlight, angles: np.ndarray) -> np.ndarray:
