@@ -267,10 +267,11 @@ class ParticleFilter:
             self.shapes, camera, world.table_box(), IMAGE_TOLERANCE * camera.noise_stddev)
             for camera in self.cameras]
         self._resample = SCHEMES[config.resampling]
-        # Roughening keeps centres of mass within the walls and under the ceiling; the drain
-        # side is open (a drained hypothesis only falls).
-        x_low, x_high, _, y_high = world.table_box()
-        self._walls_box = (x_low, x_high, -math.inf, y_high)
+        # Roughening keeps centres of mass on the table: within the walls, under the ceiling
+        # and above the drain. A drained hypothesis is never jittered, so it only falls (it
+        # crossed the drain moving down, and gravity keeps it so): a jitter of its velocity let
+        # it fly up under a wall's open end and back onto the table beyond the wall.
+        self._walls_box = world.table_box()
         self.particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None

@@ -513,12 +513,16 @@ def test_hypotheses_at_the_truth_follow_it_through_the_swinging_bats_impacts(see
 def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
     """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
     set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's
-    rule in six dimensions). Measured on equally likely hypotheses with correlated poses:
-    drained (so they only fly) where the side camera cannot see them and the overhead one sees
-    them all, so that "not visible" from both weighs them alike; the first frame's seeding
-    resamples them (and adds one fresh hypothesis on the table, left out here)."""
+    rule in six dimensions). Measured on equally likely hypotheses with correlated poses far
+    below the walls' lower ends, so that they only fly, in a world whose drain is deeper still
+    (a drained hypothesis is not jittered). There the side camera cannot see them and the
+    overhead one sees them all, so that "not visible" from both weighs them alike; the first
+    frame's seeding resamples them (and adds one fresh hypothesis on the table, left out)."""
     g, s = 5000, len(SHAPES)
-    pf = make_filter(particle_count=g * s, initial_injection=1.0 / g, seed=9)
+    deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
+    config = EstimatorConfig(particle_count=g * s, initial_injection=1.0 / g)
+    pf = ParticleFilter(config, deep_drain, Simulator(deep_drain, SHAPES),
+                        np.random.default_rng(9))
     rng = np.random.default_rng(10)
     spread = np.array([1.0, 1.0, 0.3, 1.5, 1.5, 3.0])
     mixing = rng.normal(size=(6, 6))
@@ -531,13 +535,13 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
     pf.log_weights = np.full(g * s, -math.log(g * s))
     track = swinging_bat()
     moved = pf.particles.copy()
-    Simulator(WORLD, SHAPES).step_through(moved, track, 0.0, 0.02, 0.02, None, 0.0)
+    Simulator(deep_drain, SHAPES).step_through(moved, track, 0.0, 0.02, 0.02, None, 0.0)
     before = weighted_state_covariance(moved, np.full(g * s, 1.0 / (g * s)))
     belief = pf.update([CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras), 0.02,
                        track)
     assert belief.resampled and belief.effective_sample_size > 0.999 * g * s
-    kept = pf.particles.take(pf.particles.position[:, 1] < WORLD.drain_height)
-    assert len(kept) == (g - 1) * s
+    assert belief.injected == s
+    kept = pf.particles.take(np.arange((g - 1) * s))  # the fresh hypothesis comes last
     after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
     jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
     # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
@@ -562,7 +566,8 @@ def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
     """After a drain neither camera sees anything and the set spreads over the table; every
     hypothesis still above the drain stays within the walls and under the ceiling (beyond
     them no camera sees it, so "not visible" would favour it, and the physics of a body on a
-    wall's far side took a planner's look-ahead 40 s)."""
+    wall's far side took a planner's look-ahead 40 s), and every drained one only falls (one
+    rising below the drain passes under a wall's open end and back onto the table beyond it)."""
     pf, track = make_filter(seed), swinging_bat(seconds=4.0)
     x_low, x_high, drain, ceiling = WORLD.table_box()
     gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
@@ -572,4 +577,6 @@ def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
         x, y = pf.particles.position.T
         beyond = (y >= drain) & ((x < x_low) | (x > x_high) | (y > ceiling))
         assert not beyond.any(), f"{beyond.sum()} hypotheses beyond the walls at {0.02 * k} s"
+        rising = (y < drain) & (pf.particles.velocity[:, 1] > 0.0)
+        assert not rising.any(), f"{rising.sum()} drained hypotheses rise at {0.02 * k} s"
     assert resampled >= 10
