@@ -64,13 +64,13 @@ def _flight(bodies, b, s, gx, gy):
 
 
 @njit(cache=True, inline="always")
-def _wall_pair(world, bodies, b, f, s, full, hint):
+def wall_pair(world, bodies, b, f, s, full, hint):
     """(gap, normal x, y, point x, y, feature velocity x, y, tip direction) of body b and
     wall f at s.
 
     With ``full`` false only the gap is computed (the root search needs nothing else); for the
     bat it is then exact up to :data:`CLEAR_GAP` and a lower bound above. ``hint`` is unused:
-    it keeps the signature of :func:`_bat_pair`, so that one search serves both.
+    it keeps the signature of :func:`bat_pair`, so that one search serves both.
     """
     h_flat, dh_flat, step, wall_normal, wall_offset, wall_angle, _, _, _, gx, gy = world
     px, py, phi = _flight(bodies, b, s, gx, gy)
@@ -85,8 +85,8 @@ def _wall_pair(world, bodies, b, f, s, full, hint):
 
 
 @njit(cache=True, inline="always")
-def _bat_pair(world, bodies, b, f, s, full, hint):
-    """:func:`_wall_pair` for the bat (f is the bat's feature index). ``hint`` is the tip
+def bat_pair(world, bodies, b, f, s, full, hint):
+    """:func:`wall_pair` for the bat (f is the bat's feature index). ``hint`` is the tip
     direction found for this pair at a nearby time (NaN: none); the one found now, or ``hint``
     again, is returned for the next evaluation. Everything is computed whatever ``full`` says:
     the face's support point decides whether the tip counts."""
@@ -202,19 +202,19 @@ def pair_contacts(world, bodies, body, feature, s, full):
     if count < PARALLEL_PAIRS:
         for r in range(count):
             if feature[r] < bat_feature:
-                _pair_row(_wall_pair, world, bodies, body, feature, s, full, r, gap, normal,
+                _pair_row(wall_pair, world, bodies, body, feature, s, full, r, gap, normal,
                           point, surface_velocity)
         for r in range(count):
             if feature[r] == bat_feature:
-                _pair_row(_bat_pair, world, bodies, body, feature, s, full, r, gap, normal,
+                _pair_row(bat_pair, world, bodies, body, feature, s, full, r, gap, normal,
                           point, surface_velocity)
     else:
         walls, bats = _rows_by_kind(feature, bat_feature)
         for i in prange(len(walls)):
-            _pair_row(_wall_pair, world, bodies, body, feature, s, full, walls[i], gap,
+            _pair_row(wall_pair, world, bodies, body, feature, s, full, walls[i], gap,
                       normal, point, surface_velocity)
         for i in prange(len(bats)):
-            _pair_row(_bat_pair, world, bodies, body, feature, s, full, bats[i], gap,
+            _pair_row(bat_pair, world, bodies, body, feature, s, full, bats[i], gap,
                       normal, point, surface_velocity)
     return gap, normal, point, surface_velocity
 
@@ -270,21 +270,21 @@ def first_contacts(world, bodies, body, feature, samples, speed, duration):
     if len(body) < PARALLEL_PAIRS:
         for r in range(len(body)):
             if feature[r] < bat_feature:
-                hit[r], end[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
+                hit[r], end[r] = _first_contact(wall_pair, world, bodies, body[r], feature[r],
                                                 samples[r], speed[r], duration)
         for r in range(len(body)):
             if feature[r] == bat_feature:
-                hit[r], end[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
+                hit[r], end[r] = _first_contact(bat_pair, world, bodies, body[r], feature[r],
                                                 samples[r], speed[r], duration)
     else:
         walls, bats = _rows_by_kind(feature, bat_feature)
         for i in prange(len(walls)):
             r = walls[i]
-            hit[r], end[r] = _first_contact(_wall_pair, world, bodies, body[r], feature[r],
+            hit[r], end[r] = _first_contact(wall_pair, world, bodies, body[r], feature[r],
                                             samples[r], speed[r], duration)
         for i in prange(len(bats)):
             r = bats[i]
-            hit[r], end[r] = _first_contact(_bat_pair, world, bodies, body[r], feature[r],
+            hit[r], end[r] = _first_contact(bat_pair, world, bodies, body[r], feature[r],
                                             samples[r], speed[r], duration)
     first = np.full(len(bodies[4]), np.inf)
     for r in range(len(body)):

@@ -208,27 +208,41 @@ def _inverse_mass_matrices(offset, mass, inertia):
 def _impulses(velocity, normal, offset, mass, inertia, e, e_t, mu):
     impulse = np.zeros((len(mass), 2))
     for i in range(len(mass)):
-        vx, vy, nx, ny = velocity[i, 0], velocity[i, 1], normal[i, 0], normal[i, 1]
-        normal_velocity = nx * vx + ny * vy
-        if not normal_velocity < 0.0:
-            continue  # separating or sliding along: no impulse
-        kxx, kxy, kyy = _inverse_mass(offset[i, 0], offset[i, 1], mass[i], inertia[i])
-        # (1) P_I, frictionless and plastic: -(n^T V / n^T K n) n.
-        normal_compliance = nx * (kxx * nx + kxy * ny) + ny * (kxy * nx + kyy * ny)
-        size = -normal_velocity / normal_compliance
-        plastic_x, plastic_y = size * nx, size * ny
-        # (2) P_II = -K^-1 V, the sticking impulse (the adjugate over det K = (1/m) (1/m +
-        # |r|^2 / I) > 0).
-        det = kxx * kyy - kxy * kxy
-        sticking_x = -(kyy * vx - kxy * vy) / det
-        sticking_y = -(kxx * vy - kxy * vx) / det
-        tangential_x, tangential_y = sticking_x - plastic_x, sticking_y - plastic_y
-        k = _tangential_factor(nx, ny, plastic_x, plastic_y, sticking_x, sticking_y,
-                               tangential_x, tangential_y, e[i], e_t[i], mu[i])
-        # (4)
-        impulse[i, 0] = (1.0 + e[i]) * plastic_x + k * tangential_x
-        impulse[i, 1] = (1.0 + e[i]) * plastic_y + k * tangential_y
+        impulse[i, 0], impulse[i, 1] = contact_impulse(
+            velocity[i, 0], velocity[i, 1], normal[i, 0], normal[i, 1], offset[i, 0],
+            offset[i, 1], mass[i], inertia[i], e[i], e_t[i], mu[i])
     return impulse
+
+
+@njit(cache=True, inline="always")
+def contact_impulse(vx, vy, nx, ny, rx, ry, mass, inertia, e, e_t, mu):
+    """:func:`impact_impulse` of one contact in scalars, for compiled callers: relative
+    velocity (vx, vy), normal (nx, ny), offset (rx, ry). Returns the impulse (x, y) [N s]."""
+    normal_velocity = nx * vx + ny * vy
+    if not normal_velocity < 0.0:
+        return 0.0, 0.0  # separating or sliding along: no impulse
+    kxx, kxy, kyy = _inverse_mass(rx, ry, mass, inertia)
+    # (1) P_I, frictionless and plastic: -(n^T V / n^T K n) n.
+    normal_compliance = nx * (kxx * nx + kxy * ny) + ny * (kxy * nx + kyy * ny)
+    size = -normal_velocity / normal_compliance
+    plastic_x, plastic_y = size * nx, size * ny
+    # (2) P_II = -K^-1 V, the sticking impulse (the adjugate over det K = (1/m) (1/m +
+    # |r|^2 / I) > 0).
+    det = kxx * kyy - kxy * kxy
+    sticking_x = -(kyy * vx - kxy * vy) / det
+    sticking_y = -(kxx * vy - kxy * vx) / det
+    tangential_x, tangential_y = sticking_x - plastic_x, sticking_y - plastic_y
+    k = _tangential_factor(nx, ny, plastic_x, plastic_y, sticking_x, sticking_y,
+                           tangential_x, tangential_y, e, e_t, mu)
+    # (4)
+    return (1.0 + e) * plastic_x + k * tangential_x, (1.0 + e) * plastic_y + k * tangential_y
+
+
+@njit(cache=True, inline="always")
+def impulse_at(vx, vy, w, px, py, rx, ry, mass, inertia):
+    """:func:`apply_impulse` of one body in scalars: velocity (vx, vy) and spin w after the
+    impulse (px, py) at offset (rx, ry)."""
+    return vx + px / mass, vy + py / mass, w + (rx * py - ry * px) / inertia
 
 
 @njit(cache=True, inline="always")

@@ -26,8 +26,9 @@ waited for:
    the search resumes from that time for the rest of the step.
 
 The per-pair work (the broad phase, gaps, contact times, tip distances) is compiled, in
-:mod:`planar_batting_ros.core.contact_geometry`; this module holds the event loop, the impulses
-and the projection, vectorized over the bodies in contact.
+:mod:`planar_batting_ros.core.contact_geometry`, and so are the end-of-step projection and the
+two-contact law, in :mod:`planar_batting_ros.core.projection`; this module holds the event loop
+and the impulses, vectorized over the bodies in contact.
 
 Resting and chattering contact: an approach slower than ``resting_speed`` is met with a plastic,
 sticking impulse (e = e_t = 0, friction still bounded by the cone) and that pair is not searched
@@ -51,12 +52,12 @@ Jams (a body wedged between the bat's tip and the right wall, or in the corner b
   moves by the translation zeroing both linearised gaps, ``n_k . d = -g_k`` (Cramer's rule). When
   the normals are nearly opposite (a true squeeze: the body barely fits) that translation is a
   large move along the wedge, the way the body is squeezed out; the determinant is floored at
-  ``SQUEEZE_SINE`` and each pass moves at most ``MAX_SQUEEZE``. The approach velocities at both
-  contacts are then cancelled by the same two-contact impulse. (A Gauss-Seidel projection of one
-  contact per pass pushed such a body into the other feature and back, leaving overlaps of
-  ~1e-3 m.) Known limit: settled pairs are not searched again in the step, so a fast tip (8 m/s)
-  sweeps up to centimetres into a jammed body within a 20 ms step before this projection
-  squeezes it out; ``StepResult.max_correction`` reports it.
+  ``projection.SQUEEZE_SINE`` and each pass moves at most ``projection.MAX_SQUEEZE``. The
+  approach velocities at both contacts are then cancelled by the same two-contact impulse. (A
+  Gauss-Seidel projection of one contact per pass pushed such a body into the other feature and
+  back, leaving overlaps of ~1e-3 m.) Known limit: settled pairs are not searched again in the
+  step, so a fast tip (8 m/s) sweeps up to centimetres into a jammed body within a 20 ms step
+  before this projection squeezes it out; ``StepResult.max_correction`` reports it.
 
 The bat's gap is the signed distance to a segment: the larger of the face's value and the
 distance to the nearer tip (over the directions that see that end). The tip distance is a 1-D
@@ -84,6 +85,11 @@ from planar_batting_ros.core.contact_geometry import (
 )
 from planar_batting_ros.core.flight import closest_distances, fly_bodies
 from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
+from planar_batting_ros.core.projection import (
+    PROJECT_TOUCH,
+    project_overlaps,
+    settle_two_contacts,
+)
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -95,11 +101,7 @@ GRAZE_TOLERANCE = 1e-4  # deepest overlap a contact may reach unseen between two
 SUPPORT_BEND_CAP = 2.0  # [m]
 MAX_SAMPLES = 32
 PLASTIC_AFTER = 4
-PROJECT_TOUCH = 1e-6  # a gap below this joins a two-contact projection [m]
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
-MAX_SQUEEZE = 0.05  # [m]
-SQUEEZE_SINE = 1e-3  # floor of |n1 x n2| in the two-contact projection
-PROJECT_MARGIN = 1e-12  # [m] clearance a projected body is left with
 
 
 def _perp(v: np.ndarray) -> np.ndarray:
@@ -426,9 +428,10 @@ class Simulator:
 
         A body that touches a second feature at the moment of its impact (gap below
         :data:`JAM_GAP`) is jammed: instead of the single-contact law it gets the plastic,
-        frictionless impulse of both contacts at once (:func:`_two_contact_impulses`), and both
-        pairs settle for the rest of the step. ``plastic`` (W,) bool marks bodies that have had
-        more than :data:`PLASTIC_AFTER` impacts in the step; theirs is plastic and settles.
+        frictionless impulse of both contacts at once
+        (:func:`~planar_batting_ros.core.projection.settle_two_contacts`), and both pairs settle
+        for the rest of the step. ``plastic`` (W,) bool marks bodies that have had more than
+        :data:`PLASTIC_AFTER` impacts in the step; theirs is plastic and settles.
         """
         index = body[winner]
         contact = self._contact(state, t_now, index, feature[winner], t_now[index], bat, side)
@@ -451,10 +454,13 @@ class Simulator:
             # Jammed bodies: replace their single-contact impulse by the two-contact one.
             other = self._contact(state, t_now, body[partner], feature[partner],
                                   t_now[body[partner]], bat, side)
-            first = _take(contact, jam)
             impulse[jam] = 0.0
             bouncing[jam] = False
-            self._apply_two_contacts(state, index[jam], first, other)
+            settle_two_contacts(state.position, state.velocity, state.angular_velocity,
+                                state.shape, self.shapes.mass, self.shapes.inertia,
+                                float(cfg.friction), index[jam], contact.normal[jam],
+                                contact.point[jam], contact.surface_velocity[jam], other.normal,
+                                other.point, other.surface_velocity)
         state.velocity[index], state.angular_velocity[index] = apply_impulse(
             state.velocity[index], state.angular_velocity[index], impulse, offset, mass, inertia)
         b = np.flatnonzero(bouncing)
@@ -485,106 +491,15 @@ class Simulator:
         where[body[winner]] = np.arange(len(winner))
         return where[body[others]], others
 
-    def _apply_two_contacts(self, state, index, first: _Contact, second: _Contact) -> None:
-        """Cancel the approach at two contacts of each body ``index`` at once, in place."""
-        mass = self.shapes.mass[state.shape[index]]
-        inertia = self.shapes.inertia[state.shape[index]]
-        rel1, off1 = self._relative_velocity(state, index, first)
-        rel2, off2 = self._relative_velocity(state, index, second)
-        impulse1, impulse2 = _two_contact_impulses(
-            _dot(first.normal, rel1), _dot(second.normal, rel2), first.normal, second.normal,
-            off1, off2, mass, inertia)
-        for impulse, offset in ((impulse1, off1), (impulse2, off2)):
-            state.velocity[index], state.angular_velocity[index] = apply_impulse(
-                state.velocity[index], state.angular_velocity[index], impulse, offset, mass,
-                inertia)
-        # Then Coulomb friction at each contact, bounded by mu times its normal impulse: it
-        # stops the slip that would otherwise spin a jammed body up (and its outline would
-        # sweep into the features it is settled against).
-        for contact, impulse in ((first, impulse1), (second, impulse2)):
-            relative, offset = self._relative_velocity(state, index, contact)
-            tangent = _perp(contact.normal)
-            arm = offset[:, 0] * tangent[:, 1] - offset[:, 1] * tangent[:, 0]
-            compliance = 1.0 / mass + arm * arm / inertia
-            bound = self.config.friction * np.hypot(impulse[:, 0], impulse[:, 1])
-            size = np.clip(-_dot(tangent, relative) / compliance, -bound, bound)
-            state.velocity[index], state.angular_velocity[index] = apply_impulse(
-                state.velocity[index], state.angular_velocity[index], size[:, None] * tangent,
-                offset, mass, inertia)
-
     def _project(self, state, t_now, body, feature, bat, side, passes: int = 12) -> float:
-        """Remove any overlap left at the step's end and cancel the approach velocity.
-
-        A body overlapping one feature moves out along its normal (exact for a wall or the bat's
-        face). A body overlapping two (jammed between the bat and a wall, or in a corner) moves
-        by the translation that zeroes both linearised gaps, ``n_k . d = -g_k``; where the two
-        normals are nearly opposite (a squeeze) that translation is a large move along the wedge,
-        the way the body is squeezed out (the system's determinant is floored). Then the
-        approach velocity is cancelled: a plastic impulse with friction at one contact, the
-        plastic frictionless two-contact impulse at two.
-        """
-        deepest = 0.0
-        for _ in range(passes):
-            if not len(body):
-                break
-            contact = self._contact(state, t_now, body, feature, t_now[body], bat, side)
-            # A projected body lands PROJECT_MARGIN clear, so rounding cannot leave it a hair
-            # inside and send it round the passes again.
-            over = np.flatnonzero(contact.gap < 0.0)
-            if not len(over):
-                break
-            # The next pass only needs the pairs of the bodies this one moves.
-            again = _among(body, body[over], len(state))
-            deepest = max(deepest, float(-contact.gap[over].min()))
-            # A second contact that merely touches joins the deepest one: projecting out of one
-            # alone would push the body into the other, and the passes would alternate.
-            near = np.flatnonzero(contact.gap < PROJECT_TOUCH)
-            near = near[again[near]]
-            order = near[np.lexsort((contact.gap[near], body[near]))]  # deepest first per body
-            first_row = np.unique(body[order], return_index=True)[1]
-            next_row = np.minimum(first_row + 1, len(order) - 1)
-            has_second = (next_row > first_row) & (body[order[next_row]] == body[order[first_row]])
-            first = order[first_row]
-            pair = np.where(has_second, order[next_row], -1)
-            single, double = first[pair < 0], np.stack([first[pair >= 0], pair[pair >= 0]])
-            self._project_single(state, body[single], _take(contact, single))
-            if double.shape[1]:
-                self._project_double(state, body[double[0]], _take(contact, double[0]),
-                                     _take(contact, double[1]))
-            body, feature = body[again], feature[again]
-        return deepest
-
-    def _project_single(self, state, index, contact: _Contact) -> None:
-        if not len(index):
-            return
-        shift = (PROJECT_MARGIN - contact.gap)[:, None] * contact.normal
-        state.position[index] += shift
-        moved = _Contact(contact.gap, contact.normal, contact.point + shift,
-                         contact.surface_velocity)
-        relative, offset = self._relative_velocity(state, index, moved)
-        mass = self.shapes.mass[state.shape[index]]
-        inertia = self.shapes.inertia[state.shape[index]]
-        impulse = impact_impulse(relative, contact.normal, offset, mass, inertia, 0.0, 0.0,
-                                 self.config.friction)
-        state.velocity[index], state.angular_velocity[index] = apply_impulse(
-            state.velocity[index], state.angular_velocity[index], impulse, offset, mass, inertia)
-
-    def _project_double(self, state, index, c1: _Contact, c2: _Contact) -> None:
-        n1, n2 = c1.normal, c2.normal
-        det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
-        g1, g2 = c1.gap - PROJECT_MARGIN, c2.gap - PROJECT_MARGIN
-        # Cramer's rule for n1.d = -g1, n2.d = -g2. Nearly opposite normals (a squeeze, where
-        # the body barely fits between the features) give a large move along the wedge, the
-        # way the body is squeezed out; |det| is floored so an exact squeeze stays finite.
-        safe = np.where(det >= 0.0, 1.0, -1.0) * np.maximum(np.abs(det), SQUEEZE_SINE)
-        d = np.stack([(-g1 * n2[:, 1] + g2 * n1[:, 1]) / safe,
-                      (-g2 * n1[:, 0] + g1 * n2[:, 0]) / safe], axis=1)
-        # A squeeze moves the body at most MAX_SQUEEZE per pass; the passes continue it.
-        length = np.hypot(d[:, 0], d[:, 1])
-        d *= (np.minimum(length, MAX_SQUEEZE) / np.maximum(length, 1e-300))[:, None]
-        state.position[index] += d
-        moved = [_Contact(c.gap, c.normal, c.point + d, c.surface_velocity) for c in (c1, c2)]
-        self._apply_two_contacts(state, index, *moved)
+        """Remove any overlap left at the step's end and cancel the approach velocity
+        (:func:`~planar_batting_ros.core.projection.project_overlaps`); returns the deepest
+        overlap removed [m]."""
+        if not len(body):
+            return 0.0
+        return project_overlaps(self._geometry, self._bodies(state, t_now, bat, side), body,
+                                feature, self.shapes.mass, self.shapes.inertia,
+                                float(self.config.friction), passes)
 
 
 def _among(index, members, size: int) -> np.ndarray:
@@ -605,35 +520,3 @@ def _compact(index, size: int):
     present = np.zeros(size, dtype=bool)
     present[index] = True
     return np.flatnonzero(present), (np.cumsum(present) - 1)[index]
-
-
-def _take(contact: _Contact, rows) -> _Contact:
-    return _Contact(contact.gap[rows], contact.normal[rows], contact.point[rows],
-                    contact.surface_velocity[rows])
-
-
-def _two_contact_impulses(v1, v2, n1, n2, r1, r2, mass, inertia):
-    """Plastic frictionless impulses at two contacts of one body: the 2x2 LCP.
-
-    Find ``l >= 0`` with ``w = v + W l >= 0`` and ``l . w = 0``, where v (normal relative
-    velocities, (P,) each) and the Delassus matrix ``W_jk = n_j.n_k / m + (r_j x n_j)(r_k x
-    n_k) / I`` give the normal velocities after the impulses. The four cases (none, one, the
-    other, both) are tried, and the valid one taken. Returns the two (P, 2) impulses [N s].
-    """
-    c1 = r1[:, 0] * n1[:, 1] - r1[:, 1] * n1[:, 0]
-    c2 = r2[:, 0] * n2[:, 1] - r2[:, 1] * n2[:, 0]
-    w11 = 1.0 / mass + c1 * c1 / inertia
-    w22 = 1.0 / mass + c2 * c2 / inertia
-    w12 = _dot(n1, n2) / mass + c1 * c2 / inertia
-    det = w11 * w22 - w12 * w12
-    safe = np.where(det > 1e-12 * w11 * w22, det, np.inf)
-    both1 = (-v1 * w22 + v2 * w12) / safe
-    both2 = (-v2 * w11 + v1 * w12) / safe
-    only1 = np.maximum(-v1 / w11, 0.0)
-    only2 = np.maximum(-v2 / w22, 0.0)
-    ok1 = v2 + w12 * only1 >= -1e-15
-    ok2 = v1 + w12 * only2 >= -1e-15
-    okb = (both1 >= 0.0) & (both2 >= 0.0) & np.isfinite(safe)
-    l1 = np.where(okb, both1, np.where(ok1, only1, np.where(ok2, 0.0, only1)))
-    l2 = np.where(okb, both2, np.where(ok1, 0.0, np.where(ok2, only2, 0.0)))
-    return l1[:, None] * n1, l2[:, None] * n2

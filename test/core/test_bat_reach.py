@@ -29,7 +29,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.physics import MAX_SQUEEZE, Simulator
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.projection import MAX_SQUEEZE
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 

@@ -16,6 +16,7 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import CLEAR_GAP, PARALLEL_PAIRS
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.projection import two_contact_impulses
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -538,7 +539,7 @@ def test_the_jammed_two_contact_impulse_leaves_no_approach_and_never_pulls(seed)
                 for nk, rk in zip(normals, offsets)]
 
     before = normal_velocities(velocity, spin)
-    impulses = physics._two_contact_impulses(*before, *normals, *offsets, mass, inertia)
+    impulses = two_contact_impulses(*before, *normals, *offsets, mass, inertia)
     after_v, after_w = velocity.copy(), spin.copy()
     for impulse, offset in zip(impulses, offsets):
         after_v += impulse / mass[:, None]
