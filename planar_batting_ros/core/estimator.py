@@ -449,8 +449,9 @@ class ParticleFilter:
         rows = (chosen[:, None] * s + np.arange(s)).ravel()
         covariance = weighted_state_covariance(self.particles, np.exp(self.log_weights))
         kept = self.particles.take(rows)
-        within = (self.log_weights.reshape(g, s)
-                  - np.log(pose_weights)[:, None])[chosen].ravel()
+        # Only chosen poses have weight: the log of an underflowed one's would warn.
+        within = (self.log_weights.reshape(g, s)[chosen]
+                  - np.log(pose_weights[chosen])[:, None]).ravel()
         self._roughen(kept, covariance)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)

@@ -4,6 +4,7 @@ and fresh hypotheses (its accuracy on the rig is test_estimator_on_the_rig.py)."
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -453,6 +454,24 @@ def test_a_reading_impossible_for_every_particle_is_rejected_without_a_floor():
     readings = [reading_of(FLYING, side)] + [None] * (len(WORLD.cameras) - 1)
     belief = pf.update(readings, 0.04, track)
     assert not belief.measured and belief.rejected_count == 1
+    assert np.all(np.isfinite(pf.log_weights))
+
+
+def test_resampling_beside_hypotheses_whose_weight_underflowed_is_silent_and_finite():
+    """Hypotheses a reading has ruled out by hundreds of nats weigh exactly zero; resampling
+    never draws them, and must neither take their logarithm (a RuntimeWarning on the user's
+    console) nor carry an infinite weight."""
+    pf = make_filter()
+    track = still_bat()
+    pf.update([None] * len(WORLD.cameras), 0.02, track)
+    log_weights = np.full(len(pf.particles), -1000.0)
+    log_weights[: 3 * len(SHAPES)] = 0.0  # three hypotheses keep all the weight
+    pf.log_weights = log_weights - np.logaddexp.reduce(log_weights)
+    gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        belief = pf.update(gone, 0.04, track)
+    assert belief.resampled
     assert np.all(np.isfinite(pf.log_weights))
 
 
