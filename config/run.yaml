@@ -1,7 +1,8 @@
 # ROS parameter file of one trial of the whole graph: `make run` / `planar-batting run`, and
 # launch/planar_batting.launch.py. Every node gets this file (--params-file); its command-line
-# options (--strategy, --duration, --world, --particles, --seed, --real-time-factor) override
-# the values here, and the bring-up writes the parameters it used to <output>/parameters.yaml.
+# options (--strategy, --duration, --world, --particles, --seed, --real-time-factor, --paced)
+# override the values here, and the bring-up writes the parameters it used to
+# <output>/parameters.yaml.
 #
 # Sections are keyed /**/<node name> so they apply under any namespace (--namespace /rig1):
 # a plain `world_sim:` key matches /world_sim only. The camera processes are named
@@ -13,12 +14,11 @@
 # sim time (use_sim_time).
 /**/world_sim:
   ros__parameters:
-    # Sim seconds per wall second. world_sim paces by the wall clock and nothing pushes back:
-    # a faster clock than the estimator and planner keep up with queues their inputs and the
-    # bat strikes late. At 1.0 the estimator was measured to keep up with 2,000 particles on
-    # a busy 2-core machine (README, estimator in the graph); strategy B's planner took
-    # seconds per decision there under heavy load (its closing line counts late strikes):
-    # lower it on a loaded machine, raise it on a faster one.
+    # Sim time waits for the planner: it runs at most one camera frame ahead of the newest
+    # belief the planner has handled, so a decision takes no sim time, as in Table I's lockstep
+    # runs (--no-paced, or '': by the wall clock alone, and a decision of seconds strikes late).
+    paced_by: planner/status
+    # Sim seconds per wall second at most (paced, the graph may run slower).
     real_time_factor: 1.0
     duration: 60.0
     random_seed: 0

@@ -1,8 +1,8 @@
 """ros2 launch file for a real ROS 2 install: one trial of the whole graph, on sim time.
 
     ros2 launch planar_batting_ros planar_batting.launch.py [world:=FILE] [strategy:=B]
-        [duration:=60.0] [particles:=2000] [seed:=0] [real_time_factor:=1.0] [namespace:=/rig1]
-        [output:=DIR] [parameters:=FILE]
+        [duration:=60.0] [particles:=2000] [seed:=0] [real_time_factor:=1.0] [paced:=true]
+        [namespace:=/rig1] [output:=DIR] [parameters:=FILE]
 
 The same graph as ``planar-batting run`` (``make run``, the PyPI path without ``ros2 launch``),
 from the same plan (:mod:`planar_batting_ros.bringup`): world_sim (the clock), one camera
@@ -27,6 +27,8 @@ ARGUMENTS = {
     "particles": "the estimator's particle count (run.yaml: 2000)",
     "seed": "seed of every node; -1: from entropy (run.yaml: each node its own)",
     "real_time_factor": "sim seconds per wall second (run.yaml: 1.0)",
+    "paced": "true: sim time waits for the planner's decisions; false: the wall clock alone "
+             "(run.yaml: true)",
     "namespace": "namespace of the whole graph, e.g. /rig1",
     "output": "the run's directory; the recorder writes its bag in output/bag",
     "parameters": "ROS parameter file (default: the installed config/run.yaml)",
@@ -46,10 +48,14 @@ def trial_options(values):
             what = "an integer" if kind is int else "a number"
             raise ConfigError(f"launch argument {name} must be {what}, got {text!r}") from None
 
+    paced = values.get("paced", "").strip().lower()
+    if paced not in ("", "true", "false"):
+        raise ConfigError(f"launch argument paced must be true or false, got {paced!r}")
     return TrialOptions(
         strategy=values.get("strategy") or None, duration=number("duration", float),
         world=values.get("world") or None, particles=number("particles", int),
         seed=number("seed", int), real_time_factor=number("real_time_factor", float),
+        paced={"": None, "true": True, "false": False}[paced],
         namespace=values.get("namespace", ""), parameters_file=values.get("parameters") or None,
         output=values.get("output") or None).validate()
 

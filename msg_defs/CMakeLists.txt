@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Belief.msg"
   "msg/BatPlan.msg"
   "msg/WorldEvent.msg"
+  "msg/PlannerStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

@@ -37,6 +37,7 @@ STRATEGIES = tuple("ABCDEFGHIJ")
 NODE_ORDER = ("camera", "estimator", "planner", "bat_controller", "recorder", "world_sim")
 CLOCK_NODE = "world_sim"
 LARGEST_DURATION = 1e7  # [s] world_sim's own bound on its duration parameter
+PACER_TOPIC = "planner/status"  # what a paced world_sim waits for
 BAG_DIRECTORY = "bag"
 
 
@@ -63,6 +64,7 @@ class TrialOptions:
     particles: int | None = None
     seed: int | None = None
     real_time_factor: float | None = None
+    paced: bool | None = None  # world_sim waits for the planner's decisions (run.yaml: yes)
     namespace: str = ""
     remaps: list = field(default_factory=list)  # [(from, to)], applied to every node
     parameters_file: str | None = None  # default config/run.yaml
@@ -166,6 +168,10 @@ def node_parameters(options: TrialOptions, cameras: list[str], nodes=NODE_ORDER,
         sections[node].update({k: v for k, v in values.items() if v is not None})
     if sections["planner"].get("strategy") == "A":  # Table I: A's world has no impact noise
         sections["world_sim"]["impact_noise"] = False
+    if options.paced is not None:
+        sections["world_sim"]["paced_by"] = PACER_TOPIC if options.paced else ""
+    if "planner" not in set(nodes):  # nothing would answer: the clock would never move
+        sections["world_sim"]["paced_by"] = ""
     sections["world_sim"]["use_sim_time"] = False  # it is the clock
     entries = wait_for_subscribers(nodes, cameras, observers)
     if entries:
@@ -216,6 +222,9 @@ def wait_for_subscribers(nodes, cameras: list[str], observers: int = 0) -> list[
         for name in cameras:
             wanted[f"camera/{name}/segment"] = 1 + recorder
         wanted["estimator/belief"] = ("planner" in nodes) + observers + recorder
+        # The planner decides on a belief and the particle set of its stamp (and, paced, sim
+        # time waits for that decision).
+        wanted["estimator/particles"] = ("planner" in nodes) + recorder
     if "planner" in nodes:
         wanted["planner/bat_plan"] = ("bat_controller" in nodes) + observers + recorder
     return [f"{topic}={count}" for topic, count in wanted.items() if count > 0]

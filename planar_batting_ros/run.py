@@ -78,6 +78,10 @@ def parse_args(argv):
     parser.add_argument("--real-time-factor", type=float,
                         help="sim seconds per wall second (default 1.0: what the graph was "
                              "measured to keep up with)")
+    parser.add_argument("--paced", action=argparse.BooleanOptionalAction, default=None,
+                        help="sim time waits for the planner's decisions, as in Table I's "
+                             "lockstep runs (default: config/run.yaml, paced); --no-paced: "
+                             "by the wall clock alone, decisions take sim time")
     parser.add_argument("--namespace", default="", help="namespace of the whole graph, e.g. /rig1")
     parser.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
                         help="remap a topic in every node (repeatable), e.g. "
@@ -98,7 +102,7 @@ def parse_args(argv):
     options = bringup.TrialOptions(
         strategy=args.strategy, duration=args.duration, world=args.world,
         particles=args.particles, seed=args.seed, real_time_factor=args.real_time_factor,
-        namespace=args.namespace, remaps=remaps, parameters_file=args.parameters,
+        paced=args.paced, namespace=args.namespace, remaps=remaps, parameters_file=args.parameters,
         output=args.output or default_output()).validate()
     if not args.startup_timeout > 0:
         raise ConfigError(f"--startup-timeout must be > 0, got {args.startup_timeout:g}")
@@ -391,7 +395,9 @@ def main(argv=None) -> int:
     parameters_path.write_text(bringup.parameter_file_text(sections), encoding="utf-8")
     processes = bringup.graph_processes(options, cameras, present, parameters_path.resolve())
     print(f"trial: strategy {sections['planner'].get('strategy', '?')}, {duration:g} s of sim "
-          f"time at {sections['world_sim'].get('real_time_factor', 1.0):g}x real time, world "
+          f"time at {sections['world_sim'].get('real_time_factor', 1.0):g}x real time"
+          f"{' at most, paced by the planner' if sections['world_sim'].get('paced_by') else ''}"
+          f", world "
           f"{sections['world_sim']['world_config']}, ROS domain {env['ROS_DOMAIN_ID']}"
           f"{', namespace ' + options.namespace if options.namespace else ''}; run directory "
           f"{output}")

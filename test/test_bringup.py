@@ -55,6 +55,17 @@ def test_parameters_come_from_run_yaml_with_the_options_over_them(tmp_path):
     assert "output" not in defaults["recorder"]
 
 
+def test_sim_time_waits_for_the_planner_unless_told_not_to_or_there_is_none():
+    def paced_by(options, nodes=bringup.NODE_ORDER):
+        return bringup.node_parameters(options.validate(), ["side"], nodes)["world_sim"].get(
+            "paced_by")
+
+    assert paced_by(bringup.TrialOptions()) == "planner/status"  # config/run.yaml
+    assert paced_by(bringup.TrialOptions(paced=False)) == ""
+    assert paced_by(bringup.TrialOptions(paced=True)) == "planner/status"
+    assert paced_by(bringup.TrialOptions(), {"world_sim", "camera", "estimator"}) == ""
+
+
 def test_strategy_a_runs_in_a_world_without_impact_noise():
     sections = bringup.node_parameters(bringup.TrialOptions(strategy="A").validate(), ["side"])
     assert sections["world_sim"]["impact_noise"] is False
@@ -191,10 +202,11 @@ def test_the_launch_file_starts_the_same_graph_with_the_same_arguments(monkeypat
     entities = launch_file.generate_launch_description()
     declared = [e.args[0] if e.args else e.kwargs["name"] for e in entities[:-1]]
     assert set(declared) == {"world", "strategy", "duration", "particles", "seed",
-                             "real_time_factor", "namespace", "output", "parameters"}
+                             "real_time_factor", "paced", "namespace", "output", "parameters"}
     context = types.SimpleNamespace(launch_configurations={
         "world": str(PAPER_WORLD), "strategy": "D", "particles": "500",
-        "real_time_factor": "2.0", "namespace": "/rig1", "duration": "", "seed": ""})
+        "real_time_factor": "2.0", "paced": "false", "namespace": "/rig1", "duration": "",
+        "seed": ""})
     nodes = entities[-1].kwargs["function"](context)
     by_name = {node.kwargs["name"]: node.kwargs for node in nodes}
     assert list(by_name) == ["camera_side", "estimator", "planner", "bat_controller",
@@ -206,6 +218,7 @@ def test_the_launch_file_starts_the_same_graph_with_the_same_arguments(monkeypat
     assert by_name["estimator"]["parameters"][0]["particle_count"] == 500
     world_sim = by_name["world_sim"]["parameters"][0]
     assert world_sim["real_time_factor"] == 2.0 and world_sim["duration"] == 60.0
+    assert world_sim["paced_by"] == ""
     assert world_sim["world_config"] == str(PAPER_WORLD.resolve())
     assert "camera/side/segment=2" in world_sim["wait_for_subscribers"]
 
@@ -228,6 +241,8 @@ def test_the_launch_file_refuses_a_bad_number_in_one_line(monkeypatch):
         launch_file.trial_options({"particles": "many"})
     with pytest.raises(ConfigError, match="unknown strategy"):
         launch_file.trial_options({"strategy": "Z"})
+    with pytest.raises(ConfigError, match="launch argument paced must be true or false"):
+        launch_file.trial_options({"paced": "maybe"})
 
 
 def test_the_strategy_names_are_the_planners():

@@ -14,6 +14,7 @@ from planar_batting_msgs.msg import (
     CameraSegment,
     ObjectState,
     ParticleSet,
+    PlannerStatus,
     WorldEvent,
 )
 from sensor_msgs.msg import JointState
@@ -279,3 +280,10 @@ def plan_from_message(msg: BatPlan) -> bat_plans.BatPlan:
         strike_time=_plan_seconds(msg.strike_time), strike_angle=msg.strike_angle,
         strike_rate=msg.strike_angular_velocity, expected_cost=msg.expected_cost,
         planning_time=msg.planning_time, stamp=_plan_seconds(msg.header.stamp))
+
+
+def planner_status(stamp: float, planning_time: float) -> PlannerStatus:
+    msg = PlannerStatus()
+    msg.header.stamp = to_time(stamp)
+    msg.planning_time = float(planning_time)
+    return msg

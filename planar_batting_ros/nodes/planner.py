@@ -1,28 +1,30 @@
 """planner: ``estimator/particles`` + ``estimator/belief`` + ``joint_states`` -> a BatPlan.
 
 A thin node around the core :class:`~planar_batting_ros.planning.planner.Planner` (Table I's
-strategy ``strategy``, "A" .. "J"). Each belief is paired with the particle set of the same
-stamp (the estimator publishes both per update; they may arrive in either order) and handed to
-``Planner.decide`` with the newest measured joint state, at the belief's stamp; when the
-decision is a new plan it is published on ``planner/bat_plan`` (BatPlan, stamped with that
-time) and logged with its planning time (``BatPlan.planning_time``, the decision's wall time
-[s]). Decisions run in a thread of their own, always on the newest paired belief: while one takes
-seconds (the look-ahead on a loaded machine), the executor keeps taking the beliefs that arrive,
-and the next decision starts from the latest of them instead of working through a backlog of
-stale ones. A strike decided too late (its strike time already past on the node's clock when the
-decision is done: a long decision near the contact) is not published, with a warning: the bat
-controller would refuse it and hold, while the plan it follows is still the best one it has.
-A closed-loop strategy publishes HOLD until its first belief; an open-loop one (E-J)
-publishes its one sinusoid at its first joint state and needs no estimator. When sim time
-jumps back (world_sim restarted, a looping replay; :class:`~planar_batting_ros.nodes.common.
-TimeJumps` on the stamps of its inputs) the planner forgets its plan, its cycle and the
-messages waiting to be paired, and starts again as at start-up; a decision still running for
-the old time is not published.
+strategy ``strategy``, "A" .. "J"). Each belief is paired with the particle set of the same stamp
+(the estimator publishes both per update; they may arrive in either order) and handed to
+``Planner.decide`` with the newest measured joint state, at the belief's stamp; when the decision
+is a new plan it is published on ``planner/bat_plan`` (BatPlan, stamped with that time) and logged
+with its planning time (``BatPlan.planning_time``, the decision's wall time [s]). Decisions run in
+a thread of their own, always on the newest paired belief: while one takes seconds (the look-ahead
+on a loaded machine), the executor keeps taking the beliefs that arrive, and the next decision
+starts from the latest of them instead of working through a backlog of stale ones. Once a belief is
+handled (a plan published of it or not) the node says so on ``planner/status`` (PlannerStatus,
+stamped with the belief's stamp): a world_sim paced by it (``paced_by:=planner/status``) holds sim
+time until then, so that decisions take no sim time. A strike decided too late (its strike time
+already past on the node's clock when the decision is done: a long decision near the contact) is
+not published, with a warning: the bat controller would refuse it and hold, while the plan it
+follows is still the best one it has. A closed-loop strategy publishes HOLD until its first belief;
+an open-loop one (E-J) publishes its one sinusoid at its first joint state and needs no estimator.
+When sim time jumps back (world_sim restarted, a looping replay;
+:class:`~planar_batting_ros.nodes.common.TimeJumps` on the stamps of its inputs) the planner
+forgets its plan, its cycle and the messages waiting to be paired, and starts again as at start-up;
+a decision still running for the old time is not published.
 
 Parameters: ``strategy``, ``world_config``, ``random_seed``, and every field of
 :class:`~planar_batting_ros.planning.planner.PlannerConfig` (validated by it at start-up).
 The look-ahead's filter runs with :class:`EstimatorConfig`'s defaults. QoS: beliefs, particles
-and joint states as sensor streams; plans as events.
+and joint states as sensor streams; plans and statuses as events.
 """
 
 from __future__ import annotations
@@ -30,9 +32,11 @@ from __future__ import annotations
 import dataclasses
 import sys
 import threading
+import time
 
 import numpy as np
-from planar_batting_msgs.msg import BatPlan, Belief, ParticleSet
+from planar_batting_msgs.msg import BatPlan, Belief, ParticleSet, PlannerStatus
+from rclpy.clock import Clock
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -58,6 +62,9 @@ from planar_batting_ros.planning.planner import PlannerConfig
 from planar_batting_ros.planning.strategies import STRATEGIES
 
 PAIRING_WINDOW = 1.0  # [s] a belief waits this long (in stamps) for its particle set
+# [s] of wall time a belief waits for its particle set before it is given up as handled: paced,
+# sim time waits for it, and no later stamp would come to make the window pass.
+PAIRING_TIMEOUT = 1.0
 
 
 def declare_planner_settings(node: Node) -> PlannerConfig:
@@ -100,6 +107,7 @@ class Planner(Node):
         self.core = PlannerCore(name, world, settings=settings, rng=rng)
         self.joint: tuple[float, float] | None = None
         self.beliefs: dict[float, Belief] = {}  # waiting for their particle sets, by stamp
+        self._arrivals: dict[float, float] = {}  # their wall-clock arrival [s], by stamp
         self.particle_sets: dict[float, ParticleSet] = {}  # waiting for their beliefs
         self.published = None  # the last plan published (core BatPlan)
         self.late = None  # the last plan decided too late to publish
@@ -117,6 +125,8 @@ class Planner(Node):
                                          daemon=True)
         self._decider.start()
         self.plan_pub = tolerant_publisher(self, BatPlan, "planner/bat_plan", EVENT_QOS)
+        self.status_pub = tolerant_publisher(self, PlannerStatus, "planner/status", EVENT_QOS)
+        self.create_timer(0.25 * PAIRING_TIMEOUT, self._give_up_unpaired, clock=Clock())
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         self.create_subscription(Belief, "estimator/belief", self._on_belief, SENSOR_QOS)
         self.create_subscription(ParticleSet, "estimator/particles", self._on_particles,
@@ -171,7 +181,22 @@ class Planner(Node):
         stamp = conversions.to_seconds(msg.header.stamp)
         self._saw("estimator/belief", stamp)
         self.beliefs[stamp] = msg
+        self._arrivals[stamp] = time.monotonic()
         self._decide_if_paired(stamp)
+
+    def _give_up_unpaired(self) -> None:
+        """Beliefs whose particle sets have not come within PAIRING_TIMEOUT (a set published
+        before the estimator saw this node, at start-up) are handled without a decision."""
+        now = time.monotonic()
+        with self._newest_lock:
+            given_up = [s for s in self.beliefs if now - self._arrivals[s] > PAIRING_TIMEOUT]
+            for stamp in given_up:
+                del self.beliefs[stamp]
+            era = self.era
+        if given_up:
+            self.get_logger().warning(f"planner: no particle set came for the belief of "
+                                      f"{max(given_up):.3f} s; not deciding on it")
+            self._handled(era, max(given_up), 0.0)
 
     def _on_particles(self, msg: ParticleSet) -> None:
         stamp = conversions.to_seconds(msg.header.stamp)
@@ -198,7 +223,9 @@ class Planner(Node):
                 with self._newest_lock:
                     paired, self._newest = self._newest, None
                 if paired is not None and not self._stop.is_set():
+                    started = time.perf_counter()
                     self._decide(*paired)
+                    self._handled(*paired[:2], time.perf_counter() - started)
         except Exception as error:  # noqa: BLE001 - handed to the main thread
             if self._stop.is_set() or not self.context.ok():
                 return  # a publish interrupted by the shutdown
@@ -222,11 +249,19 @@ class Planner(Node):
             if era == self.era:  # else sim time went back while it was decided
                 self._publish(plan, stamp)
 
+    def _handled(self, era: int, stamp: float, planning_time: float) -> None:
+        """Say on planner/status that the belief of ``stamp`` is handled (what paces sim
+        time); a belief of before a jump back paces nothing."""
+        if era == self.era:
+            self.status_pub.publish(conversions.planner_status(stamp, planning_time))
+
     def _forget_before(self, stamp: float) -> None:
         """Drop unpaired messages stamped before ``stamp`` (their partner was lost)."""
         for waiting in (self.beliefs, self.particle_sets):
             for old in [s for s in waiting if s < stamp]:
                 del waiting[old]
+        for old in [s for s in self._arrivals if s not in self.beliefs]:
+            del self._arrivals[old]
 
     def _publish(self, plan, now: float) -> None:
         if plan is self.published or plan is self.late:

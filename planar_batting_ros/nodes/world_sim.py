@@ -15,7 +15,14 @@ wait-set machinery, more than the physics and the publishing together, on a mach
 nodes need the cores.
 
 Sim time advances at ``real_time_factor`` times wall time (any factor: the node takes as many
-physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Before the first
+physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). Paced
+(``paced_by``, a PlannerStatus topic such as ``planner/status``), it also runs at most
+``pace_frames`` frames of the world file's slowest camera ahead of the newest stamp the pacer
+has handled: while the planner decides, sim time waits for it, as in Table I's lockstep runs,
+instead of the bat striking late. A hold banks at most that lead of wall time, so the
+real-time factor stays the speed limit; a hold of more than ``HELD_WARNING`` seconds is
+reported (a pacer that never answers holds the clock for good). Sim time starts once the
+pacer's publisher is there (or ``wait_timeout`` has passed). Before the first
 step it waits until each topic named in ``wait_for_subscribers`` has its subscribers (one, or
 ``count`` for an entry ``topic=count``; for its own topics, subscriptions matched to its
 publisher) or ``wait_timeout`` passes, so a recorder or an estimator started alongside misses
@@ -33,7 +40,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from planar_batting_msgs.msg import ObjectState, WorldEvent
+from planar_batting_msgs.msg import ObjectState, PlannerStatus, WorldEvent
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -59,6 +66,7 @@ from planar_batting_ros.nodes.common import (
 
 WALL_TICK = 0.005  # [s] wall-clock period of the stepping thread
 MARKER_PERIOD = 0.1  # [s] of sim time between world/markers, for viewers
+HELD_WARNING = 10.0  # [s] of wall time held by the pacer before a warning
 
 
 class WorldSim(Node):
@@ -91,6 +99,12 @@ class WorldSim(Node):
         self.duration = declare(self, "duration", 0.0,
                                 "sim seconds to run, then stop stepping; 0: forever",
                                 low=0.0, high=1e7, read_only=True)
+        paced_by = declare(self, "paced_by", "",
+                           "PlannerStatus topic that paces sim time (planner/status); '': "
+                           "the wall clock alone", read_only=True)
+        pace_frames = declare(self, "pace_frames", 1,
+                              "camera frames sim time may run ahead of the pacer", low=1,
+                              high=1000, read_only=True)
         if self.get_parameter("use_sim_time").value:
             raise ConfigError("parameter 'use_sim_time' must be false for world_sim: "
                               "it is the clock")
@@ -116,6 +130,18 @@ class WorldSim(Node):
                                                           self.object_pub, self.pose_pub,
                                                           self.event_pub, self.marker_pub)}
         self.create_subscription(JointState, "bat/joint_command", self._on_command, EVENT_QOS)
+        self.pace_lead = None  # [s] of sim time beyond the newest stamp handled; None: unpaced
+        self.handled = 0.0  # the newest stamp the pacer has handled [s]
+        self._held_since = None
+        if paced_by:
+            try:
+                self.resolve_topic_name(paced_by)
+            except Exception:  # noqa: BLE001 - rclpy's exception for every malformed name
+                raise ConfigError(f"parameter 'paced_by' must be a topic name, e.g. "
+                                  f"planner/status, got {paced_by!r}") from None
+            self.pace_lead = pace_frames * max(1.0 / c.rate for c in config.cameras)
+            self._pacer = self.create_subscription(PlannerStatus, paced_by, self._on_status,
+                                                   EVENT_QOS)
         self._wall_start = None
         self._wait_start = time.monotonic()
         self._finished = False
@@ -124,9 +150,12 @@ class WorldSim(Node):
         self._stepper = threading.Thread(target=self._step_loop, name="world_sim stepping",
                                          daemon=True)
         self._stepper.start()
+        paced = (f", paced by {paced_by} (at most {pace_frames} camera "
+                 f"frame{'s' if pace_frames > 1 else ''} ahead)") if paced_by else ""
         self.get_logger().info(
-            f"world_sim: {physics_rate:g} Hz physics at {self.real_time_factor:g}x real time, "
-            f"seed {seed}, impact noise {'on' if impact_noise else 'off'}, config {path}")
+            f"world_sim: {physics_rate:g} Hz physics at {self.real_time_factor:g}x real time"
+            f"{paced}, seed {seed}, impact noise {'on' if impact_noise else 'off'}, "
+            f"config {path}")
 
     def _on_command(self, msg: JointState) -> None:
         command = conversions.bat_joint(msg)
@@ -138,9 +167,41 @@ class WorldSim(Node):
             return
         self.command = command
 
+    def _on_status(self, msg: PlannerStatus) -> None:
+        stamp = conversions.to_seconds(msg.header.stamp)
+        # A stamp ahead of this clock is another run's (a pacer that outlived a restart).
+        if stamp <= self.rig.time + 1e-9:
+            self.handled = max(self.handled, stamp)
+
+    def _paced(self, target: float) -> float:
+        """The wall clock's target, held to the pacer's lead (and the wall clock kept within
+        one lead of the hold, so that after it sim time does not race to catch up)."""
+        limit = self.handled + self.pace_lead
+        ahead = target - (limit + self.pace_lead)
+        if ahead > 0.0:
+            self._wall_start += ahead / self.real_time_factor
+        if target < limit or self.rig.time + 0.5 * self.rig.physics_period < limit:
+            self._held_since = None
+        else:
+            now = time.monotonic()
+            self._held_since = self._held_since or now
+            if now - self._held_since > HELD_WARNING:
+                self.get_logger().warning(
+                    f"world_sim: sim time held at {self.rig.time:.3f} s for "
+                    f"{now - self._held_since:.0f} s: the pacer's newest stamp is "
+                    f"{self.handled:.3f} s (is the planner running?)",
+                    throttle_duration_sec=10.0)
+        return min(target, limit)
+
     def _ready(self) -> bool:
         waited = time.monotonic() - self._wait_start
-        if waited >= self.wait_timeout or not self.wait_topics:
+        if waited >= self.wait_timeout:
+            return True
+        # Paced, the pacer's first answer must not be lost to discovery: it would never
+        # come again, and the clock would wait for it for good.
+        if self.pace_lead is not None and not self._pacer.get_publisher_count():
+            return False
+        if not self.wait_topics:
             return True
         # For its own topics the node waits until that many subscriptions are matched to its
         # publisher (discovered is not enough: a sample written before the match is lost); for
@@ -183,6 +244,8 @@ class WorldSim(Node):
             self._wall_start = time.monotonic()
             self._publish_state()
         target = (time.monotonic() - self._wall_start) * self.real_time_factor
+        if self.pace_lead is not None:
+            target = self._paced(target)
         for _ in range(self.max_steps_per_tick):
             if self.rig.time + 0.5 * self.rig.physics_period > target:
                 break

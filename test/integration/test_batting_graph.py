@@ -1,21 +1,22 @@
 """The planner and the bat controller bat in the real graph: world_sim, every camera, the
-estimator, the planner and the bat controller as processes, on sim time.
+estimator, the planner and the bat controller as processes, on sim time, paced by the planner
+(``make run``'s default).
 
 What is asserted is what flows, not how fast (the machine may be loaded): the planner holds,
-then alternates information-gain sinusoids and strikes; every setpoint the controller sends is
-within the joint's limits and stamped on sim time; the arm is where a strike plan asked at its
-strike time, for every strike that could still be reached when it arrived (a decision of
-seconds on a loaded machine can arrive too late for its own contact: the controller then
-strikes the nearest reachable state); and the object meets the bat during a planned strike.
+then alternates information-gain sinusoids and strikes; sim time waits for every decision (a
+plan arrives before sim time has run past its stamp by more than the pacing's lead, and no
+strike is decided too late); every setpoint the controller sends is within the joint's limits
+and stamped on sim time; the arm is where every strike plan in force asked at its strike time;
+and the object meets the bat during a planned strike.
 
-Strategy A (no impact noise in the world nor in planning) at a reduced real-time factor, with
-a shorter look-ahead and no re-planning just before the contact (the decision most likely to
-come too late), so that a decision of a second or two of wall time on a loaded machine still
-arrives before the contact it plans for. The run stops once the evidence is in (a strike the
+Strategy B, the default of ``make run``, with the planner's default settings: the pacing, not a
+slow clock or a shortened look-ahead, is what keeps a decision of a second or two of wall time
+on a loaded machine from coming too late. The run stops once the evidence is in (a strike the
 object met, its time half a second past), or after ``SIM_SECONDS``.
 """
 
 import math
+import re
 import time
 
 import pytest
@@ -37,7 +38,8 @@ WORLD = WorldConfig()
 CAMERAS = [c.name for c in WORLD.cameras]
 PARTICLES = 504  # 72 pose hypotheses of seven shapes
 SIM_SECONDS = 30.0
-REAL_TIME_FACTOR = 0.25
+REAL_TIME_FACTOR = 1.0  # at most: paced, the graph runs as fast as its slowest node allows
+LEAD = max(1.0 / c.rate for c in WORLD.cameras)  # world_sim's pace_frames 1
 STRIKE_WINDOW = 0.3  # [s] a bat impact this close to a strike's time is that strike's
 ARRIVAL_SLACK = 0.05  # [s] the controller may take a plan this much later than this test
 # [rad] where the arm is at a strike's time, against the plan: in lockstep it is within 2e-5
@@ -55,8 +57,7 @@ def _start_graph(ros_graph):
                                               "-p", f"camera_name:={camera}"],
                                    name=f"camera_{camera}")
     ros_graph.start_executable("planner", [
-        "--ros-args", "-p", "use_sim_time:=true", "-p", "strategy:=A", "-p", "random_seed:=3",
-        "-p", "lookahead:=1.5", "-p", "replan_lead:=0.0"])
+        "--ros-args", "-p", "use_sim_time:=true", "-p", "strategy:=B", "-p", "random_seed:=3"])
     ros_graph.start_executable("bat_controller", ["--ros-args", "-p", "use_sim_time:=true"])
     ros_graph.wait_for_nodes(["estimator", "planner", "bat_controller"]
                              + [f"camera_{c}" for c in CAMERAS], timeout=120)
@@ -88,7 +89,7 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
         node.count_subscribers(t) >= n for t, n in readers.items()) and all(
         s.get_publisher_count() >= 1 for s in subscriptions), timeout=120), ros_graph.report()
     ros_graph.start_executable("world_sim", [
-        "--ros-args", "-p", "random_seed:=4", "-p", "impact_noise:=false",
+        "--ros-args", "-p", "random_seed:=4", "-p", "paced_by:=planner/status",
         "-p", f"duration:={SIM_SECONDS}", "-p", f"real_time_factor:={REAL_TIME_FACTOR}",
         "-p", "wait_for_subscribers:="
               f"[world/object_state={len(CAMERAS)}, joint_states=4, world/events]"])
@@ -120,6 +121,12 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
 
     end = sim_time()
     _assert_plans(plans)
+    # Sim time waited for each decision: none arrived after sim time had run on by more than
+    # the lead (this test's own view of sim time can only lag), and none came too late.
+    waited = [a - conversions.to_seconds(p.header.stamp) for p, a in zip(plans[1:], arrivals[1:])]
+    assert max(waited) <= LEAD + 1e-6, (waited, ros_graph.report())
+    late = re.findall(r", (\d+) strikes decided too late", ros_graph.processes["planner"].output())
+    assert late == ["0"], ros_graph.report()
     _assert_commands(commands, end)
     strikes, bat_impacts, met = met_strikes()
     followed = _assert_the_arm_struck(plans, arrivals, joints, end, ros_graph)
@@ -136,7 +143,7 @@ def test_planner_and_controller_bat_in_the_graph(ros_graph, rclpy_node):
 def _assert_plans(plans):
     assert plans, "the planner published nothing"
     assert plans[0].mode == BatPlan.MODE_HOLD  # no belief yet
-    assert {p.strategy for p in plans} == {"A"}
+    assert {p.strategy for p in plans} == {"B"}
     modes = [p.mode for p in plans]
     assert BatPlan.MODE_SINUSOID in modes and BatPlan.MODE_STRIKE in modes, modes
     for plan in plans[1:]:

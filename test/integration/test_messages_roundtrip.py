@@ -18,7 +18,8 @@ from rosidl_parser.definition import (
     NamespacedType,
 )
 
-TYPE_NAMES = ['ObjectState', 'CameraSegment', 'ParticleSet', 'Belief', 'BatPlan', 'WorldEvent']
+TYPE_NAMES = ['ObjectState', 'CameraSegment', 'ParticleSet', 'Belief', 'BatPlan', 'WorldEvent',
+              'PlannerStatus']
 MSG_DIR = Path(__file__).resolve().parents[2] / 'msg_defs' / 'msg'
 ECHO = Path(__file__).with_name('msg_echo.py')
 

@@ -15,6 +15,8 @@ CASES = [
     ("world_sim", "world_config:=/nonexistent/world.yaml", "cannot read world config"),
     ("world_sim", "wait_for_subscribers:=[camera/segment=0]",
      "'wait_for_subscribers' entries must be 'topic' or 'topic=count' with count >= 1"),
+    ("world_sim", "paced_by:='planner status'", "'paced_by' must be a topic name"),
+    ("world_sim", "pace_frames:=0", "'pace_frames' must be an integer in [1, 1000], got 0"),
     ("camera", "rate:=0.0", "'rate' must be a number in [1.0, 1000.0]"),
     ("camera", "rate:=fast", "'rate' must be a number in [1.0, 1000.0]"),
     ("camera", "noise_stddev:=-0.1", "'noise_stddev' must be"),
