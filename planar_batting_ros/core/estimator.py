@@ -37,7 +37,13 @@ the members part, as their outlines touch differently. One update,
      set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
      in six dimensions) and a floor per coordinate, one draw per hypothesis (its members stay
      together): flight is deterministic, so without it the set collapses onto copies of a few
-     hypotheses and the entropy "converges" for the wrong reason;
+     hypotheses and the entropy "converges" for the wrong reason. Each member's angle and spin
+     are jittered with its own shape's spread (:meth:`ParticleFilter._own_kernels`), the angle
+     taken modulo the shape's symmetry: as part of the set's covariance, the angle of the disk
+     (which no camera sees, so it spreads over a full turn) and of the ellipses (equal at phi
+     and phi + pi) threw every shape's angle by radians at each resampling, and shapes whose
+     angle matters lost to the disk (the filter named the disk for an ellipse in flight, with
+     any number of particles, while the ellipse at the true pose was 25 nats ahead);
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -101,7 +107,7 @@ MIN_CROSSING = 0.2
 LOST_MISFIT = 6.0
 MISFIT_RATE = 0.2
 # What a pose hypothesis's members share: the centre of mass's position and velocity (x, y,
-# vx, vy); each shape keeps an angle and a spin of its own.
+# vx, vy); each shape keeps an angle and a spin of its own (roughened with its own spread).
 SHARED_COORDINATES = (0, 1, 3, 4)
 # Progressive correction: a frame's likelihood too sharp for the set (the pose hypotheses'
 # effective number would fall below resample_threshold * G) is applied in up to
@@ -447,12 +453,14 @@ class ParticleFilter:
         g, s = self.pose_count, self.shape_count
         chosen = self._resample(pose_weights / pose_weights.sum(), g - injected, self.rng)
         rows = (chosen[:, None] * s + np.arange(s)).ravel()
-        covariance = weighted_state_covariance(self.particles, np.exp(self.log_weights))
+        weights = np.exp(self.log_weights)
+        covariance = weighted_state_covariance(self.particles, weights)
+        own = self._own_kernels(weights)[self.particles.shape[:s]]
         kept = self.particles.take(rows)
         # Only chosen poses have weight: the log of an underflowed one's would warn.
         within = (self.log_weights.reshape(g, s)[chosen]
                   - np.log(pose_weights[chosen])[:, None]).ravel()
-        self._roughen(kept, covariance)
+        self._roughen(kept, covariance, own)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)
             kept = BodyState.concatenate([kept, fresh])
@@ -460,14 +468,38 @@ class ParticleFilter:
         self.particles = kept
         self.log_weights = within - math.log(g)
 
-    def _roughen(self, particles: BodyState, covariance: np.ndarray) -> None:
-        """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``."""
+    def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
+        """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``;
+        ``own`` (S, 2, 2) the members' kernels of their angle and spin."""
         if self.config.roughening == 0:
             return
         scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
                 self.rng, group=self.shape_count, shared=SHARED_COORDINATES,
-                box=self._walls_box)
+                box=self._walls_box, own_kernels=own)
+
+    def _own_kernels(self, weights: np.ndarray) -> np.ndarray:
+        """(S, 2, 2) each shape's weighted covariance of its members' (angle, spin), the angle
+        as offsets about the shape's circular mean modulo its symmetry period (none for the
+        disk, whose angle nothing sees); zeros for a shape without weight."""
+        p, count = self.particles, self.shape_count
+        period = self.shapes.symmetry_period[p.shape]
+        folds = np.where(period > 0, 2 * math.pi / np.where(period > 0, period, 1.0), 0.0)
+        turn = np.exp(1j * folds * p.angle)
+        total = np.bincount(p.shape, weights, count)
+        share = weights / np.where(total > 0, total, 1.0)[p.shape]
+        centre = np.angle(np.bincount(p.shape, share * turn.real, count)
+                          + 1j * np.bincount(p.shape, share * turn.imag, count))
+        angle = np.angle(turn * np.exp(-1j * centre[p.shape])) / np.where(folds > 0, folds, 1.0)
+        own = np.stack([angle, p.angular_velocity])
+        offsets = own - np.stack([np.bincount(p.shape, share * row, count) for row in own])[
+            :, p.shape]
+        kernels = np.empty((count, 2, 2))
+        for i in range(2):
+            for j in range(i, 2):
+                kernels[:, i, j] = kernels[:, j, i] = np.bincount(
+                    p.shape, share * offsets[i] * offsets[j], count)
+        return kernels
 
     # -- drawing hypotheses -----------------------------------------------------------------
 

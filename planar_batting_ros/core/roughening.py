@@ -82,9 +82,16 @@ def _state(position, angle, velocity, angular_velocity, centre, i, row):
     row[3], row[4], row[5] = velocity[i, 0], velocity[i, 1], angular_velocity[i]
 
 
+def _factor(kernel: np.ndarray) -> np.ndarray:
+    """F with F F^T = kernel. An eigendecomposition, not a Cholesky factor: the covariance of
+    a collapsed set is singular up to rounding, and a zero floor leaves it so."""
+    values, vectors = np.linalg.eigh(0.5 * (kernel + kernel.T))
+    return vectors * np.sqrt(np.maximum(values, 0.0))
+
+
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
             rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS)),
-            box=None) -> None:
+            box=None, own_kernels=None) -> None:
     """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
 
     Parameters
@@ -102,18 +109,24 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
         of their own per particle
     box : (x_low, x_high, y_low, y_high) [m], or None; a particle whose jittered centre of
         mass would be outside it keeps its state (a group sharing its position, as a whole)
+    own_kernels : (group, k, k) for the k coordinates not in ``shared``, or None: member j's
+        own coordinates are jittered with ``N(0, scale^2 own_kernels[j] + diag(floor^2))``
+        instead of the set's covariance (the filter passes each shape's own spread: the disk's
+        angle, which no camera can see, spreads over a full turn, and as part of the set's
+        covariance it threw every other shape's angle as far at each resampling)
     """
     if not len(particles):
         return
-    kernel = scale * scale * covariance + np.diag(np.square(floor))
-    # An eigendecomposition, not a Cholesky factor: the covariance of a collapsed set is
-    # singular up to rounding, and a zero floor leaves it so.
-    values, vectors = np.linalg.eigh(0.5 * (kernel + kernel.T))
-    factor = vectors * np.sqrt(np.maximum(values, 0.0))
+    factor = _factor(scale * scale * covariance + np.diag(np.square(floor)))
     jitter = np.repeat(rng.standard_normal((len(particles) // group, DIMENSIONS)) @ factor.T,
                        group, axis=0)
     own = [c for c in range(DIMENSIONS) if c not in shared]
-    if group > 1 and own:
+    if group > 1 and own and own_kernels is not None:
+        draws = rng.standard_normal((len(particles), len(own)))
+        for member in range(group):
+            jitter[member::group, own] = draws[member::group] @ _factor(
+                scale * scale * own_kernels[member] + np.diag(np.square(floor[own]))).T
+    elif group > 1 and own:
         jitter[:, own] = (rng.standard_normal((len(particles), DIMENSIONS)) @ factor.T)[:, own]
     if box is not None:
         x = particles.position[:, 0] + jitter[:, 0]

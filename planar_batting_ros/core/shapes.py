@@ -31,6 +31,8 @@ from numba import njit
 
 BOUNDARY_SAMPLES = 8192
 TABLE_SAMPLES = 4096  # a power of two: support_at wraps the table's index with a mask
+SYMMETRY_TOLERANCE = 1e-6  # [m] support functions this close are one outline turned
+LARGEST_SYMMETRY = 8  # the most-fold rotational symmetry looked for
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,9 @@ class ShapeCatalog:
     across the normal: a body spinning at omega moves its gap to a fixed line at omega h'),
     max_support_bend : largest |h''| over all directions [m] (h'' is the radius of curvature
     minus h: a body spinning at omega bends its gap to a fixed line at omega^2 h'').
+    symmetry_period : the smallest turn that maps the outline onto itself [rad]: 2 pi for none,
+        pi for an ellipse, 2 pi / 3 for the rounded triangle; 0 for the disk, which any turn
+        maps onto itself (its angle cannot be seen, only its spin felt at an impact).
     """
 
     def __init__(self, specs=STANDARD_SHAPES, density: float = 0.0025):
@@ -158,6 +163,7 @@ class ShapeCatalog:
         self.max_radius = float(self.radius.max())
         self.max_support_slope = np.abs(self._dh).max(axis=1)
         self.max_support_bend = np.abs(self._ddh).max(axis=1)
+        self.symmetry_period = np.array([_symmetry_period(h, table_angles) for h in self._h])
 
     def __len__(self) -> int:
         return len(self.names)
@@ -417,3 +423,15 @@ def _point_distance_many(h_flat, dh_flat, step, rx, ry, phi, shape):
         value[r], angle[r] = point_distance_from(h_flat, dh_flat, step, rx[r], ry[r], phi[r],
                                                  shape[r], math.nan)
     return value, angle
+
+
+def _symmetry_period(h: np.ndarray, angles: np.ndarray) -> float:
+    """The smallest turn 2 pi / k (k <= LARGEST_SYMMETRY) under which the support function
+    ``h`` (sampled at ``angles`` over a full turn) is unchanged; 0 when every turn is."""
+    if np.ptp(h) < SYMMETRY_TOLERANCE:
+        return 0.0
+    for k in range(LARGEST_SYMMETRY, 1, -1):
+        turned = np.interp(angles + 2 * np.pi / k, angles, h, period=2 * np.pi)
+        if np.max(np.abs(turned - h)) < SYMMETRY_TOLERANCE:
+            return 2 * np.pi / k
+    return 2 * np.pi

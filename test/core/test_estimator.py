@@ -529,6 +529,41 @@ def test_hypotheses_at_the_truth_follow_it_through_the_swinging_bats_impacts(see
                           f"0.5 s of a bat impact at {impacts[0]:.2f} s")
 
 
+def test_each_shape_is_roughened_with_its_own_angular_spread():
+    """A shape's angle and spin are jittered with that shape's spread, the angle modulo its
+    symmetry: the disk's angles, which no camera sees, spread over a full turn, and the
+    ellipse's sit at phi and phi + pi (one outline); neither may throw the others' angles
+    (with the set's spread they were thrown by a fifth of a radian at every resampling, and
+    the disk won over an ellipse in flight). Equally likely hypotheses below the walls' ends,
+    as in the bandwidth test below."""
+    g, s = 3000, len(SHAPES)
+    deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
+    config = EstimatorConfig(particle_count=g * s, initial_injection=1.0 / g)
+    pf = ParticleFilter(config, deep_drain, Simulator(deep_drain, SHAPES),
+                        np.random.default_rng(4))
+    rng = np.random.default_rng(5)
+    pf.initialize(0.0, 0.0)
+    x, y = rng.normal(4.0, 0.5, g), rng.normal(-30.0, 0.5, g)
+    angle = np.tile(0.3 + rng.normal(0.0, 0.01, (g, 1)), (1, s))
+    angle[:, 0] = rng.uniform(-math.pi, math.pi, g)  # the disk: any angle
+    angle[::2, 1] += math.pi  # the first ellipse: half of them turned by a half turn
+    spin = rng.normal(0.0, 0.01, (g, s))
+    pf.particles = BodyState.from_arrays(np.repeat(x, s), np.repeat(y, s), angle.ravel(), 0.0,
+                                         0.0, spin.ravel(), np.tile(np.arange(s), g))
+    pf.log_weights = np.full(g * s, -math.log(g * s))
+    gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
+    assert pf.update(gone, 0.02, swinging_bat()).resampled
+    kept = pf.particles.take(np.arange((g - 1) * s))  # the fresh hypothesis comes last
+    for shape in range(1, s):
+        members = kept.take(np.flatnonzero(kept.shape == shape))
+        period = SHAPES.symmetry_period[shape]
+        # Offsets from 0.3 modulo the period (the spin is 0.02 s of flight's worth of angle).
+        offset = np.angle(np.exp(1j * (2 * math.pi / period) * (members.angle - 0.3)))
+        spread = float(np.std(offset * period / (2 * math.pi)))
+        assert spread < 0.02, (SHAPES.names[shape], spread)
+        assert float(np.std(members.angular_velocity)) < 0.02, SHAPES.names[shape]
+
+
 def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
     """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
     set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's

@@ -115,3 +115,26 @@ def test_radius_and_min_width_match_the_outline(catalog):
     for shape, width in expected.items():
         assert catalog.min_width[shape] == pytest.approx(width, abs=1e-4)
     assert np.all(catalog.min_width > 0.6)
+
+
+def test_each_shape_is_unchanged_by_its_symmetry_turn_and_by_no_smaller_one(catalog):
+    """The symmetry period is the smallest turn that maps the outline onto itself: the support
+    function repeats after it and after no smaller turn 2 pi / k (the disk: after any)."""
+    angles = np.linspace(-math.pi, math.pi, 997)
+    for shape, period in enumerate(catalog.symmetry_period):
+        ids = np.full(len(angles), shape)
+        h = catalog.support(ids, angles, order=0)[0]
+
+        def change(turn):
+            return np.abs(catalog.support(ids, angles + turn, order=0)[0] - h).max()
+
+        if period == 0.0:
+            assert all(change(t) < 1e-6 for t in (0.1, 1.0, 2.5)), catalog.names[shape]
+            continue
+        assert change(period) < 1e-6, catalog.names[shape]
+        smaller = [2 * math.pi / k for k in range(2, 9) if 2 * math.pi / k < period - 1e-9]
+        assert all(change(t) > 1e-3 for t in smaller), (catalog.names[shape], period)
+    # The catalog's own: the disk, the ellipses and the superellipse, the squircle, the egg,
+    # the rounded triangle.
+    assert np.allclose(catalog.symmetry_period, [0, math.pi, math.pi, math.pi / 2, math.pi,
+                                                 2 * math.pi, 2 * math.pi / 3])
