@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from planar_batting_ros.core.config import BatConfig
 
@@ -50,27 +51,43 @@ class BatMotion:
                          _take(self.theta1, index), _take(self.rate1, index), self.duration)
 
     # The motion is immutable, and the physics step asks for its coefficients, table and
-    # largest rate several times per step: computed once per motion.
+    # bounds once per step: computed once per motion, compiled (numpy's calls on arrays of a
+    # few rollouts cost more than the arithmetic, some 0.1 ms a step).
+    @cached_property
+    def _bounds(self):
+        values = (self.theta0, self.rate0, self.theta1, self.rate1)
+        if self.shared:  # the world's and the filter's bat, every step: the cheapest arrays
+            fields = [np.array((float(v),)) for v in values]
+        else:
+            fields = [np.ascontiguousarray(f) for f in np.broadcast_arrays(
+                *(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))]
+        T = float(self.duration)
+        return motion_bounds(*fields, T, T ** 2, T ** 3)
+
+    @property
+    def shared(self) -> bool:
+        """One motion for every body (scalar fields), not one per body."""
+        return not any(np.ndim(v) for v in (self.theta0, self.rate0, self.theta1, self.rate1))
+
+    def bounds(self):
+        """``(table, max_rate, max_acceleration)``: the coefficients (M, 4) of
+        :meth:`coefficient_table` and the bounds (M,) of :meth:`max_rate` and
+        :meth:`max_acceleration`, M = 1 for a shared motion, else one per body."""
+        return self._bounds
+
     @cached_property
     def _coefficients(self):
         # theta(s) = c0 + c1 s + c2 s^2 + c3 s^3
-        T = self.duration
-        d = self.theta1 - self.theta0
-        c2 = (3 * d - (2 * self.rate0 + self.rate1) * T) / T ** 2
-        c3 = (-2 * d + (self.rate0 + self.rate1) * T) / T ** 3
-        return self.theta0, self.rate0, c2, c3
+        table = self._bounds[0]
+        if self.shared:
+            return tuple(float(c) for c in table[0])
+        return tuple(table[:, k] for k in range(4))
 
     def coefficient_table(self, count: int) -> np.ndarray:
         """(count, 4) rows (c0, c1, c2, c3) of ``theta(s) = c0 + c1 s + c2 s^2 + c3 s^3``, one
         per body (a shared bat repeated), as compiled kernels take the motion."""
-        tables = self.__dict__.setdefault("_tables", {})
-        if count not in tables:
-            coefficients = self._coefficients
-            if not any(np.ndim(c) for c in coefficients):
-                tables[count] = np.tile(np.array(coefficients, dtype=float), (count, 1))
-            else:
-                tables[count] = np.column_stack(np.broadcast_arrays(*coefficients)).astype(float)
-        return tables[count]
+        table = self._bounds[0]
+        return np.tile(table, (count, 1)) if self.shared else table
 
     def angle(self, s):
         c0, c1, c2, c3 = self._coefficients
@@ -84,28 +101,37 @@ class BatMotion:
         _, _, c2, c3 = self._coefficients
         return 2 * c2 + 6 * c3 * s
 
-    def max_rate(self) -> np.ndarray:
+    def max_rate(self):
         """Largest |theta'| over the step (the rate is quadratic: endpoints or its vertex)."""
-        return self._max_rate
+        bound = self._bounds[1]
+        return float(bound[0]) if self.shared else bound
 
-    @cached_property
-    def _max_rate(self) -> np.ndarray:
-        _, c1, c2, c3 = self._coefficients
-        T = self.duration
-        if not any(isinstance(c, np.ndarray) and c.ndim for c in (c1, c2, c3)):
-            # One shared bat (the world's, the filter's): the same arithmetic on floats, as
-            # numpy's calls on scalars cost 0.1 ms a step, half a world step in flight.
-            vertex = min(max(-c2 / (3 * c3), 0.0), T) if c3 != 0 else 0.0
-            return max(abs(self.rate0), abs(self.rate1), abs(self.rate(vertex)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            vertex = np.where(c3 != 0, -c2 / (3 * np.where(c3 != 0, c3, 1.0)), 0.0)
-        vertex = np.clip(vertex, 0.0, T)
-        return np.maximum.reduce([np.abs(self.rate0), np.abs(self.rate1),
-                                  np.abs(self.rate(vertex))])
+    def max_acceleration(self):
+        bound = self._bounds[2]
+        return float(bound[0]) if self.shared else bound
 
-    def max_acceleration(self) -> np.ndarray:
-        return np.maximum(np.abs(self.acceleration(0.0)),
-                          np.abs(self.acceleration(self.duration)))
+
+@njit(cache=True)
+def motion_bounds(theta0, rate0, theta1, rate1, duration, square, cube):
+    """Coefficients (M, 4) of M cubic Hermite motions over ``duration`` [s] (``square`` and
+    ``cube`` its powers, as Python computes them), the largest |theta'| (M,) of each over the
+    step and the largest |theta''| (M,)."""
+    count = len(theta0)
+    table = np.empty((count, 4))
+    max_rate = np.empty(count)
+    max_acceleration = np.empty(count)
+    for i in range(count):
+        d = theta1[i] - theta0[i]
+        c1 = rate0[i]
+        c2 = (3 * d - (2 * rate0[i] + rate1[i]) * duration) / square
+        c3 = (-2 * d + (rate0[i] + rate1[i]) * duration) / cube
+        table[i, 0], table[i, 1], table[i, 2], table[i, 3] = theta0[i], c1, c2, c3
+        # The rate is quadratic in s: its extremes are the ends and the vertex.
+        vertex = min(max(-c2 / (3 * c3), 0.0), duration) if c3 != 0 else 0.0
+        max_rate[i] = max(abs(rate0[i]), abs(rate1[i]),
+                          abs(c1 + vertex * (2 * c2 + 3 * vertex * c3)))
+        max_acceleration[i] = max(abs(2 * c2 + 6 * c3 * 0.0), abs(2 * c2 + 6 * c3 * duration))
+    return table, max_rate, max_acceleration
 
 
 ROUNDING_RATE = 1e-12  # [rad/s] rates this small are rounding, not motion

@@ -30,36 +30,47 @@ def ballistic(x, y, vx, vy, gx, gy, tau):
 @njit(cache=True)
 def fly_bodies(position, velocity, angle, spin, index, duration, gravity):
     """Advance the bodies ``index[j]`` by ``duration[j]`` [s] of exact flight, in place."""
-    gx, gy = gravity[0], gravity[1]
     for j in range(len(index)):
-        i, tau = index[j], duration[j]
-        position[i, 0], position[i, 1] = ballistic(position[i, 0], position[i, 1],
-                                                   velocity[i, 0], velocity[i, 1], gx, gy, tau)
-        velocity[i, 0] += gx * tau
-        velocity[i, 1] += gy * tau
-        angle[i] += spin[i] * tau
+        fly_body(position, velocity, angle, spin, index[j], duration[j], gravity[0], gravity[1])
+
+
+@njit(cache=True, inline="always")
+def fly_body(position, velocity, angle, spin, i, tau, gx, gy):
+    """Advance body i by ``tau`` [s] of exact flight, in place (for compiled callers)."""
+    position[i, 0], position[i, 1] = ballistic(position[i, 0], position[i, 1], velocity[i, 0],
+                                               velocity[i, 1], gx, gy, tau)
+    velocity[i, 0] += gx * tau
+    velocity[i, 1] += gy * tau
+    angle[i] += spin[i] * tau
 
 
 @njit(cache=True)
 def closest_distances(position, velocity, duration, target, gravity):
     """(N,) closest distance [m] of each centre of mass to ``target`` (2,) over its flight of
     ``duration[i]`` [s]; position, velocity (N, 2) [m, m/s], gravity (2,) [m/s^2]."""
-    gx, gy = gravity[0], gravity[1]
     distance = np.empty(len(duration))
     for i in range(len(duration)):
-        rx, ry = position[i, 0] - target[0], position[i, 1] - target[1]
-        vx, vy, T = velocity[i, 0], velocity[i, 1], duration[i]
-        ex, ey = ballistic(rx, ry, vx, vy, gx, gy, T)
-        best = min(rx * rx + ry * ry, ex * ex + ey * ey)
-        line = -(rx * vx + ry * vy) / max(vx * vx + vy * vy, 1e-30)
-        for start in (min(max(line, 0.0), T), 0.0, 0.5 * T, T):
-            s = start
-            for _ in range(NEWTON_STEPS):
-                px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
-                dx, dy = vx + gx * s, vy + gy * s
-                curvature = max(dx * dx + dy * dy + px * gx + py * gy, 1e-12)
-                s = min(max(s - (px * dx + py * dy) / curvature, 0.0), T)
-            px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
-            best = min(best, px * px + py * py)
-        distance[i] = math.sqrt(best)
+        distance[i] = closest_distance(position[i, 0], position[i, 1], velocity[i, 0],
+                                       velocity[i, 1], duration[i], target[0], target[1],
+                                       gravity[0], gravity[1])
     return distance
+
+
+@njit(cache=True, inline="always")
+def closest_distance(x, y, vx, vy, duration, target_x, target_y, gx, gy):
+    """Closest distance [m] to (target_x, target_y) of a centre of mass flying from (x, y) at
+    (vx, vy) for ``duration`` [s] (for compiled callers)."""
+    rx, ry = x - target_x, y - target_y
+    ex, ey = ballistic(rx, ry, vx, vy, gx, gy, duration)
+    best = min(rx * rx + ry * ry, ex * ex + ey * ey)
+    line = -(rx * vx + ry * vy) / max(vx * vx + vy * vy, 1e-30)
+    for start in (min(max(line, 0.0), duration), 0.0, 0.5 * duration, duration):
+        s = start
+        for _ in range(NEWTON_STEPS):
+            px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
+            dx, dy = vx + gx * s, vy + gy * s
+            curvature = max(dx * dx + dy * dy + px * gx + py * gy, 1e-12)
+            s = min(max(s - (px * dx + py * dy) / curvature, 0.0), duration)
+        px, py = ballistic(rx, ry, vx, vy, gx, gy, s)
+        best = min(best, px * px + py * py)
+    return math.sqrt(best)

@@ -24,8 +24,19 @@ from __future__ import annotations
 
 import os
 
+import numba
+
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 ROWS_IN_PARALLEL = {"prange": True, "comprehension": False, "reduction": False,
                     "inplace_binop": False, "setitem": False, "numpy": False, "stencil": False,
                     "fusion": False}
+
+
+def start_threads() -> None:
+    """Start numba's threading layer (once; later calls return). numba starts it when a
+    parallel kernel is called from Python or compiled, not when one is reached from other
+    compiled code and loaded from the cache: the physics step's event loop calls the narrow
+    phase from compiled code, and its first parallel loop then crashed the process (a
+    segmentation fault). :class:`~planar_batting_ros.core.physics.Simulator` calls this."""
+    numba.get_num_threads()

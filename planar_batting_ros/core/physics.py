@@ -25,10 +25,11 @@ waited for:
    points (the bat's contact point moves at ``theta_dot x r``), plus the Eq. (6) noise; then
    the search resumes from that time for the rest of the step.
 
-The per-pair work (the broad phase, gaps, contact times, tip distances) is compiled, in
-:mod:`planar_batting_ros.core.contact_geometry`, and so are the end-of-step projection and the
-two-contact law, in :mod:`planar_batting_ros.core.projection`; this module holds the event loop
-and the impulses, vectorized over the bodies in contact.
+All of it is compiled: the per-pair work (the broad phase, gaps, contact times, tip
+distances) in :mod:`planar_batting_ros.core.contact_geometry`, the end-of-step projection and
+the two-contact law in :mod:`planar_batting_ros.core.projection`, and the event loop that
+drives them in :mod:`planar_batting_ros.core.event_loop`; this module holds the method and the
+:class:`Simulator` that every user of the physics calls.
 
 Resting and chattering contact: an approach slower than ``resting_speed`` is met with a plastic,
 sticking impulse (e = e_t = 0, friction still bounded by the cone) and that pair is not searched
@@ -79,17 +80,12 @@ from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import (
     candidate_pairs,
     closing_speeds,
-    first_contacts,
     pair_contacts,
     sample_counts,
 )
+from planar_batting_ros.core.event_loop import step_bodies
 from planar_batting_ros.core.flight import closest_distances, fly_bodies
-from planar_batting_ros.core.impact import apply_impulse, impact_impulse, impulse_noise
-from planar_batting_ros.core.projection import (
-    PROJECT_TOUCH,
-    project_overlaps,
-    settle_two_contacts,
-)
+from planar_batting_ros.core.parallel_rows import start_threads
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 
@@ -102,14 +98,7 @@ SUPPORT_BEND_CAP = 2.0  # [m]
 MAX_SAMPLES = 32
 PLASTIC_AFTER = 4
 JAM_GAP = 1e-3  # a second contact this close at an impact makes the body jammed [m]
-
-
-def _perp(v: np.ndarray) -> np.ndarray:
-    return np.stack([-v[:, 1], v[:, 0]], axis=1)
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
+PROJECTION_PASSES = 12  # the end-of-step projection's passes over a body's pairs at most
 
 
 @dataclass
@@ -129,12 +118,9 @@ class Impacts:
     impulse: np.ndarray
 
     @classmethod
-    def concatenate(cls, parts: list[Impacts]) -> Impacts:
-        if not parts:
-            return cls(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, np.intp), np.zeros((0, 2)),
-                       np.zeros(0), np.zeros((0, 2)))
-        return cls(*(np.concatenate([getattr(p, f) for p in parts])
-                     for f in ("body", "time", "feature", "point", "approach_speed", "impulse")))
+    def none(cls) -> Impacts:
+        return cls(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, np.intp), np.zeros((0, 2)),
+                   np.zeros(0), np.zeros((0, 2)))
 
     def __len__(self) -> int:
         return len(self.body)
@@ -159,6 +145,7 @@ class Simulator:
     """The table's physics for N bodies: flight, contact detection, impacts, projection."""
 
     def __init__(self, config: WorldConfig, shapes: ShapeCatalog, max_events: int = 12):
+        start_threads()
         self.config = config
         self.shapes = shapes
         self.max_events = max_events
@@ -172,6 +159,10 @@ class Simulator:
         self._gravity_norm = float(np.hypot(*self.gravity))
         self.bat_feature = len(config.walls)
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
+        self._shape_tables = (self._support_slope, self._support_bend, shapes.mass,
+                              shapes.inertia)
+        self._event_limits = (int(max_events), PLASTIC_AFTER, JAM_GAP, GRAZE_TOLERANCE,
+                              MAX_SAMPLES, PROJECTION_PASSES)
         self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
                           self._wall_offset, self._wall_support_angle, self.bat_feature,
                           float(config.bat.length), shapes.radius, float(self.gravity[0]),
@@ -261,15 +252,6 @@ class Simulator:
                                np.atleast_1d(np.asarray(bat.theta0, dtype=float)),
                                np.atleast_1d(np.asarray(bat.max_rate(), dtype=float)))
 
-    def _reachable(self, state, t_now, body, feature, bat, side):
-        """Mid phase: the pairs whose exact gap can close within the step, and the bound on
-        their gaps' rates (:meth:`_closing_speed`)."""
-        gap = self._contact(state, t_now, body, feature, np.zeros(len(body)), bat, side,
-                            full=False).gap
-        speed = self._closing_speed(state, body, feature, bat)
-        keep = gap <= speed * bat.duration + 1e-6
-        return body[keep], feature[keep], speed[keep]
-
     def _closing_speed(self, state, body, feature, bat) -> np.ndarray:
         """(P,) bound on how fast each pair's gap can change over the rest of the step [m/s].
 
@@ -326,27 +308,28 @@ class Simulator:
         sigma = self.config.impulse_noise_stddev if noise_stddev is None else noise_stddev
         if sigma > 0 and rng is None:
             raise ValueError("impact noise needs a numpy.random.Generator")
-        T = bat.duration
-        body, feature = self._candidates(state, bat)
-        closest = None
-        if target is not None:
-            closest = self.closest_approach(state.position, state.velocity, np.full(len(state), T),
-                                            target)
-        if not len(body):
-            self.fly(state, T)
-            return StepResult(Impacts.concatenate([]), closest, 0.0)
-        # Bodies that cannot touch anything fly the whole step at once; the event search runs
-        # on a compact copy of the others, so its cost scales with the contacts, not with N.
-        involved, body = _compact(body, len(state))
-        sub = state.take(involved)
-        self.fly(state, T)
-        sub_bat = bat.take(involved) if np.ndim(bat.theta0) else bat
-        result = self._step_in_contact(sub, sub_bat, body, feature, rng, sigma, target)
-        state.put(involved, sub)
-        if closest is not None:
-            closest[involved] = result.closest_distance
-        result.impacts.body = involved[result.impacts.body]
-        return StepResult(result.impacts, closest, result.max_correction)
+        cfg = self.config
+        table, max_rate, max_acceleration = bat.bounds()
+        duration = float(bat.duration)
+        body, feature = candidate_pairs(self._geometry, state.position, state.velocity,
+                                        state.shape, float(cfg.drain_height), duration,
+                                        np.ascontiguousarray(table[:, 0]), max_rate)
+        if not len(body):  # nothing within reach: flight (most steps of the world's object)
+            closest = None
+            if target is not None:
+                closest = self.closest_approach(state.position, state.velocity, duration, target)
+            self.fly(state, duration)
+            return StepResult(Impacts.none(), closest, 0.0)
+        law = (float(cfg.restitution), float(cfg.tangential_restitution), float(cfg.friction),
+               float(cfg.resting_speed), float(sigma))
+        track = target is not None
+        impacts, closest, correction = step_bodies(
+            self._geometry, state.position, state.velocity, state.angle, state.angular_velocity,
+            state.shape, body, feature, (table, max_rate, max_acceleration, duration),
+            self._shape_tables, law, self._event_limits, self.gravity, self._gravity_norm,
+            rng if sigma > 0 else None,
+            np.asarray(target, dtype=float) if track else self.gravity, track)
+        return StepResult(Impacts(*impacts), closest if track else None, correction)
 
     def step_through(self, state: BodyState, track, start: float, end: float,
                      max_step: float, rng: np.random.Generator | None = None,
@@ -359,164 +342,3 @@ class Simulator:
         edges = np.linspace(start, end, max(1, math.ceil((end - start) / max_step - 1e-9)) + 1)
         for t0, t1 in zip(edges[:-1], edges[1:]):
             self.step(state, track.motion(t0, t1), rng, noise_stddev)
-
-    def _step_in_contact(self, state, bat, body, feature, rng, sigma, target) -> StepResult:
-        """The event loop of :meth:`step` for bodies that have candidate pairs."""
-        n, T = len(state), bat.duration
-        t_now = np.zeros(n)
-        closest = np.full(n, np.inf) if target is not None else None
-        side = self._bat_side(state, bat.theta0)
-        body, feature, speed = self._reachable(state, t_now, body, feature, bat, side)
-        samples = self._sample_count(state, bat, body, feature)
-        searching = np.ones(len(body), dtype=bool)
-        end_gap = np.full(len(body), -np.inf)
-        events = np.zeros(n, dtype=np.intp)
-        impacts = []
-        for _ in range(self.max_events):
-            rows = np.flatnonzero(searching)
-            if not len(rows):
-                break
-            hit, first, end = first_contacts(
-                self._geometry, self._bodies(state, t_now, bat, side), body[rows], feature[rows],
-                samples[rows], speed[rows], T)
-            end_gap[rows] = end
-            winner = rows[np.isfinite(hit) & (hit == first[body[rows]])]
-            winner = winner[np.unique(body[winner], return_index=True)[1]]  # one per body
-            hitting = body[winner]
-            # Bodies without a contact left in the step stop searching.
-            searching &= np.isfinite(first[body])
-            if not len(winner):
-                break
-            self._advance(state, t_now, hitting, first[hitting], target, closest)
-            events[hitting] += 1
-            resolved = self._resolve(state, t_now, winner, body, feature, bat, side, rng, sigma,
-                                     events[hitting] > PLASTIC_AFTER)
-            # The bound holds for the whole step from each body's state at its start; the
-            # bodies the impacts changed need it again from their new state.
-            changed = np.flatnonzero(_among(body, hitting, n))
-            speed[changed] = self._closing_speed(state, body[changed], feature[changed], bat)
-            searching[winner[resolved["settled"]]] = False
-            searching[resolved["jammed"]] = False
-            impacts.append(resolved["impacts"])
-        self._advance(state, t_now, np.flatnonzero(t_now < T), T, target, closest)
-        # A body without an impact flew the whole step as the search sampled it, and the
-        # search's last sample of a pair is the step's end: a body whose every pair ended clear
-        # overlaps nothing, and the projection need not evaluate its pairs again (after an
-        # impact at N = 20,000, some 2,000 of 2,800 pairs).
-        clear = events == 0
-        clear[body[~(end_gap > PROJECT_TOUCH)]] = False
-        checked = ~clear[body]
-        correction = self._project(state, t_now, body[checked], feature[checked], bat, side)
-        return StepResult(Impacts.concatenate(impacts), closest, correction)
-
-    def _advance(self, state, t_now, index, t_new, target, closest) -> None:
-        duration = np.broadcast_to(np.asarray(t_new, dtype=float) - t_now[index], index.shape)
-        if closest is not None and len(index):
-            closest[index] = np.minimum(closest[index], self.closest_approach(
-                state.position[index], state.velocity[index], duration, target))
-        self.fly(state, duration, index)
-        t_now[index] += duration
-
-    def _relative_velocity(self, state, index, contact: _Contact):
-        offset = contact.point - state.position[index]
-        velocity = (state.velocity[index]
-                    + state.angular_velocity[index][:, None] * _perp(offset))
-        return velocity - contact.surface_velocity, offset
-
-    def _resolve(self, state, t_now, winner, body, feature, bat, side, rng, sigma, plastic):
-        """Apply the impulse at each winning pair; returns the impacts and which pairs settled.
-
-        A body that touches a second feature at the moment of its impact (gap below
-        :data:`JAM_GAP`) is jammed: instead of the single-contact law it gets the plastic,
-        frictionless impulse of both contacts at once
-        (:func:`~planar_batting_ros.core.projection.settle_two_contacts`), and both pairs settle
-        for the rest of the step. ``plastic`` (W,) bool marks bodies that have had more than
-        :data:`PLASTIC_AFTER` impacts in the step; theirs is plastic and settles.
-        """
-        index = body[winner]
-        contact = self._contact(state, t_now, index, feature[winner], t_now[index], bat, side)
-        relative, offset = self._relative_velocity(state, index, contact)
-        approach = -_dot(contact.normal, relative)
-        cfg = self.config
-        # Past PLASTIC_AFTER events in a step a body is chattering (a wedge that closes, as
-        # between the bat's tip and a wall, makes an infinite sequence of bounces): it settles.
-        bouncing = (approach > cfg.resting_speed) & ~plastic
-        e = np.where(bouncing, cfg.restitution, 0.0)
-        e_t = np.where(bouncing, cfg.tangential_restitution, 0.0)
-        mass = self.shapes.mass[state.shape[index]]
-        inertia = self.shapes.inertia[state.shape[index]]
-        impulse = impact_impulse(relative, contact.normal, offset, mass, inertia, e, e_t,
-                                 cfg.friction)
-        if sigma > 0 and bouncing.any():
-            impulse[bouncing] += impulse_noise(int(bouncing.sum()), sigma, rng)
-        jam, partner = self._partners(state, t_now, winner, body, feature, bat, side)
-        if len(jam):
-            # Jammed bodies: replace their single-contact impulse by the two-contact one.
-            other = self._contact(state, t_now, body[partner], feature[partner],
-                                  t_now[body[partner]], bat, side)
-            impulse[jam] = 0.0
-            bouncing[jam] = False
-            settle_two_contacts(state.position, state.velocity, state.angular_velocity,
-                                state.shape, self.shapes.mass, self.shapes.inertia,
-                                float(cfg.friction), index[jam], contact.normal[jam],
-                                contact.point[jam], contact.surface_velocity[jam], other.normal,
-                                other.point, other.surface_velocity)
-        state.velocity[index], state.angular_velocity[index] = apply_impulse(
-            state.velocity[index], state.angular_velocity[index], impulse, offset, mass, inertia)
-        b = np.flatnonzero(bouncing)
-        return {"settled": ~bouncing, "jammed": partner,
-                "impacts": Impacts(index[b], t_now[index][b], feature[winner][b],
-                                   contact.point[b], approach[b], impulse[b])}
-
-    def _partners(self, state, t_now, winner, body, feature, bat, side):
-        """Winners (positions in ``winner``) whose body touches another feature, and that pair.
-
-        Returns ``(jam, partner)``: indices into ``winner`` and rows of ``body`` (the nearest
-        other touching pair of the same body).
-        """
-        hitting = np.zeros(len(state), dtype=bool)
-        hitting[body[winner]] = True
-        others = np.flatnonzero(hitting[body])
-        others = others[~_among(others, winner, len(body))]
-        if not len(others):
-            return np.zeros(0, np.intp), np.zeros(0, np.intp)
-        gap = self._contact(state, t_now, body[others], feature[others], t_now[body[others]],
-                            bat, side, full=False).gap
-        close = gap <= JAM_GAP
-        others, gap = others[close], gap[close]
-        order = np.lexsort((gap, body[others]))  # nearest first within each body
-        others = others[order]
-        others = others[np.unique(body[others], return_index=True)[1]]
-        where = np.full(len(state), -1)
-        where[body[winner]] = np.arange(len(winner))
-        return where[body[others]], others
-
-    def _project(self, state, t_now, body, feature, bat, side, passes: int = 12) -> float:
-        """Remove any overlap left at the step's end and cancel the approach velocity
-        (:func:`~planar_batting_ros.core.projection.project_overlaps`); returns the deepest
-        overlap removed [m]."""
-        if not len(body):
-            return 0.0
-        return project_overlaps(self._geometry, self._bodies(state, t_now, bat, side), body,
-                                feature, self.shapes.mass, self.shapes.inertia,
-                                float(self.config.friction), passes)
-
-
-def _among(index, members, size: int) -> np.ndarray:
-    """Which of ``index`` (ints in [0, size)) are among ``members``, by a table: np.isin
-    sorts both, which cost 0.1 ms a call on the contact search's few thousand pairs."""
-    table = np.zeros(size, dtype=bool)
-    table[members] = True
-    return table[index]
-
-
-def _compact(index, size: int):
-    """``np.unique(index, return_inverse=True)`` for ints in [0, size): the distinct values,
-    sorted, and each entry's position among them. By a table over [0, size) where there are
-    many (after an impact, thousands of pairs among 20,000 bodies: 0.2 ms less than sorting
-    them); a few (a step in flight) are cheaper to sort than a table is to build."""
-    if len(index) * 16 < size:
-        return np.unique(index, return_inverse=True)
-    present = np.zeros(size, dtype=bool)
-    present[index] = True
-    return np.flatnonzero(present), (np.cumsum(present) - 1)[index]

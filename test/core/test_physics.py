@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from planar_batting_ros.core import contact_geometry, physics
+from planar_batting_ros.core import contact_geometry
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.contact_geometry import CLEAR_GAP, PARALLEL_PAIRS
@@ -453,29 +453,32 @@ def _crowd_on_the_bat(sim, rng, n):
     return state, step, t
 
 
-def test_a_large_set_steps_bit_for_bit_as_its_parts(monkeypatch):
+def _searched_pairs(sim, state, bat) -> int:
+    """Pairs the step's first contact search takes at once: the broad phase's candidates whose
+    gap can close within the step (the mid phase)."""
+    body, feature = sim._candidates(state, bat)
+    side = sim._bat_side(state, bat.theta0)
+    gap = sim._contact(state, np.zeros(len(state)), body, feature, np.zeros(len(body)), bat,
+                       side, full=False).gap
+    return int(np.count_nonzero(
+        gap <= sim._closing_speed(state, body, feature, bat) * bat.duration + 1e-6))
+
+
+def test_a_large_set_steps_bit_for_bit_as_its_parts():
     """The narrow phase runs its pairs on all cores from PARALLEL_PAIRS on
     (core/parallel_rows.py); a body's step must not depend on that, nor on its company."""
-    searched = []
-
-    def first_contacts(world, bodies, body, *rest):
-        searched.append(len(body))
-        return contact_geometry.first_contacts(world, bodies, body, *rest)
-
-    monkeypatch.setattr(physics, "first_contacts", first_contacts)
     sim = simulator()
     n = 10000
     state, step, t = _crowd_on_the_bat(sim, np.random.default_rng(11), n)
     for _ in range(5):
         bat = sinusoid(0.6, step, t)
         parts = [state.take(rows) for rows in np.array_split(np.arange(n), 40)]
-        searched.clear()
+        # The whole set's search runs in parallel, each part's serially.
+        assert _searched_pairs(sim, state, bat) >= PARALLEL_PAIRS
+        assert max(len(sim._candidates(part, bat)[0]) for part in parts) < PARALLEL_PAIRS
         sim.step(state, bat, noise_stddev=0.0)
-        assert max(searched) >= PARALLEL_PAIRS  # the whole set's search ran in parallel
         for part in parts:
-            searched.clear()
             sim.step(part, bat, noise_stddev=0.0)
-            assert max(searched, default=0) < PARALLEL_PAIRS  # each part's serially
         for field in ("position", "angle", "velocity", "angular_velocity"):
             np.testing.assert_array_equal(
                 getattr(state, field), np.concatenate([getattr(p, field) for p in parts]))
