@@ -137,9 +137,10 @@ def motion_bounds(theta0, rate0, theta1, rate1, duration, square, cube):
 ROUNDING_RATE = 1e-12  # [rad/s] rates this small are rounding, not motion
 
 
-def _clip(value: float, low: float, high: float) -> float:
+def clip_float(value: float, low: float, high: float) -> float:
     """np.clip on one float (NaN stays NaN), without numpy's 6 us a call: the joint steps 200
-    times a second in the world and 50 times a rollout second in the planner."""
+    times a second in the world and 50 times a rollout second in the planner, and the bat
+    controller samples its trajectory twice a period."""
     return min(max(value, low), high)
 
 
@@ -197,23 +198,23 @@ class JointFollower:
         a = cfg.acceleration_limit
         # A setpoint beyond a limit means "go to the limit": aiming past it would make the
         # approach and the braking bound fight, and the joint would chatter there.
-        error = _clip(float(target_theta), cfg.angle_min, cfg.angle_max) - self.theta
+        error = clip_float(float(target_theta), cfg.angle_min, cfg.angle_max) - self.theta
         # Closing the error within one period where braking allows it keeps the joint from
         # chattering about the setpoint.
         sign = math.copysign(1.0, error) if error else 0.0
         approach = sign * min(math.sqrt(2 * a * abs(error)), abs(error) / dt)
-        desired = _clip(target_rate + approach, -cfg.velocity_limit, cfg.velocity_limit)
+        desired = clip_float(target_rate + approach, -cfg.velocity_limit, cfg.velocity_limit)
         up, down = cfg.angle_max - self.theta, self.theta - cfg.angle_min
         desired = min(desired, self._end_rate_bound(up, self.rate, dt))
         desired = max(desired, -self._end_rate_bound(down, -self.rate, dt))
-        acceleration = _clip((desired - self.rate) / dt, -a, a)
+        acceleration = clip_float((desired - self.rate) / dt, -a, a)
         acceleration = min(acceleration, self._turning_bound(up, self.rate, dt))
         acceleration = max(acceleration, -self._turning_bound(down, -self.rate, dt))
         # At a limit with a rounding-level rate the turning bound is huge; the acceleration
         # limit still holds (the final clip of theta absorbs a rounding-level overshoot).
-        acceleration = _clip(acceleration, -a, a)
+        acceleration = clip_float(acceleration, -a, a)
         motion = BatMotion.constant_acceleration(self.theta, self.rate, acceleration, dt)
         # The clip only absorbs rounding: the bounds above keep theta1 within the limits.
-        self.theta = _clip(float(motion.theta1), cfg.angle_min, cfg.angle_max)
+        self.theta = clip_float(float(motion.theta1), cfg.angle_min, cfg.angle_max)
         self.rate = float(motion.rate1)
         return BatMotion(motion.theta0, motion.rate0, self.theta, self.rate, dt)

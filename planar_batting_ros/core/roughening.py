@@ -83,10 +83,11 @@ def _state(position, angle, velocity, angular_velocity, centre, i, row):
 
 
 def _factor(kernel: np.ndarray) -> np.ndarray:
-    """F with F F^T = kernel. An eigendecomposition, not a Cholesky factor: the covariance of
-    a collapsed set is singular up to rounding, and a zero floor leaves it so."""
-    values, vectors = np.linalg.eigh(0.5 * (kernel + kernel.T))
-    return vectors * np.sqrt(np.maximum(values, 0.0))
+    """F with F F^T = kernel, for a kernel (k, k) or a stack of them (..., k, k), each on its
+    own. An eigendecomposition, not a Cholesky factor: the covariance of a collapsed set is
+    singular up to rounding, and a zero floor leaves it so."""
+    values, vectors = np.linalg.eigh(0.5 * (kernel + np.swapaxes(kernel, -1, -2)))
+    return vectors * np.sqrt(np.maximum(values, 0.0))[..., None, :]
 
 
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
@@ -123,9 +124,11 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     own = [c for c in range(DIMENSIONS) if c not in shared]
     if group > 1 and own and own_kernels is not None:
         draws = rng.standard_normal((len(particles), len(own)))
+        # One decomposition call for every member's kernel: a call costs more than a 2 x 2.
+        factors = _factor(scale * scale * np.asarray(own_kernels)
+                          + np.diag(np.square(floor[own])))
         for member in range(group):
-            jitter[member::group, own] = draws[member::group] @ _factor(
-                scale * scale * own_kernels[member] + np.diag(np.square(floor[own]))).T
+            jitter[member::group, own] = draws[member::group] @ factors[member].T
     elif group > 1 and own:
         jitter[:, own] = (rng.standard_normal((len(particles), DIMENSIONS)) @ factor.T)[:, own]
     if box is not None:

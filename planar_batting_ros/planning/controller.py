@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planar_batting_ros.core.bat import clip_float
 from planar_batting_ros.core.config import BatConfig
 from planar_batting_ros.planning import strike
 from planar_batting_ros.planning.plan import HOLD, SINUSOID, STRIKE, BatPlan
@@ -235,6 +236,5 @@ class BatController:
         # The trajectories stay within the limits; the clip is the last line of defence.
         if not (math.isfinite(theta) and math.isfinite(rate)):
             theta, rate = 0.5 * (cfg.angle_min + cfg.angle_max), 0.0
-        theta = float(np.clip(theta, cfg.angle_min, cfg.angle_max))
-        rate = float(np.clip(rate, -cfg.velocity_limit, cfg.velocity_limit))
-        return theta, rate
+        return (clip_float(float(theta), cfg.angle_min, cfg.angle_max),
+                clip_float(float(rate), -cfg.velocity_limit, cfg.velocity_limit))

@@ -76,12 +76,15 @@ trajectory accelerates at the limit (the swing does, to the end) and misses the 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from planar_batting_ros.core.bat import clip_float
 from planar_batting_ros.core.config import BatConfig
 
 RATE_WEIGHT = 0.1  # [s] a rate error of 1 rad/s weighs as much as 0.1 rad of angle
@@ -120,6 +123,8 @@ class StrikeTrajectory:
     def sample(self, t):
         """``(theta(t), theta_dot(t))`` [rad, rad/s] at time(s) ``t`` [s], scalars or arrays;
         before the first segment, the start state (the trajectory has not begun)."""
+        if np.ndim(t) == 0:
+            return self._sample_one(float(t))
         t = np.asarray(t, dtype=float)
         index = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, None)
         s = np.maximum(t - self.times[index], 0.0)
@@ -130,9 +135,24 @@ class StrikeTrajectory:
         # The clips only absorb rounding: every segment stays within the limits.
         theta = np.clip(theta, cfg.angle_min, cfg.angle_max)
         rate = np.clip(rate, -cfg.velocity_limit, cfg.velocity_limit)
-        if theta.ndim == 0:
-            return float(theta), float(rate)
         return theta, rate
+
+    def _sample_one(self, t: float) -> tuple[float, float]:
+        """:meth:`sample` at one time, in floats: the controller samples twice a period, and
+        numpy's calls on scalars cost more than the arithmetic (the same operations)."""
+        times, angles, rates, accelerations = self._segments
+        k = max(bisect.bisect_right(times, t) - 1, 0)
+        s = max(t - times[k], 0.0)
+        theta = angles[k] + s * (rates[k] + 0.5 * accelerations[k] * s)
+        rate = rates[k] + accelerations[k] * s
+        cfg = self.config
+        return (clip_float(theta, cfg.angle_min, cfg.angle_max),
+                clip_float(rate, -cfg.velocity_limit, cfg.velocity_limit))
+
+    @cached_property
+    def _segments(self):
+        return tuple(np.asarray(a, dtype=float).tolist()
+                     for a in (self.times, self.angles, self.rates, self.accelerations))
 
     @property
     def rest_time(self) -> float:
