@@ -310,6 +310,8 @@ class Simulator:
             raise ValueError("impact noise needs a numpy.random.Generator")
         cfg = self.config
         table, max_rate, max_acceleration = bat.bounds()
+        if len(table) not in (1, len(state)):  # compiled code does not check its indices
+            raise ValueError(f"a bat per body needs {len(state)} motions, got {len(table)}")
         duration = float(bat.duration)
         body, feature = candidate_pairs(self._geometry, state.position, state.velocity,
                                         state.shape, float(cfg.drain_height), duration,

@@ -627,3 +627,13 @@ def test_the_closest_approach_of_a_body_in_contact_is_that_of_its_bounced_path(s
     assert error.max() <= 1e-9 and error.min() > -1e-6, (
         f"{np.sum(np.abs(error) > 1e-6)} of {len(single)} bodies that hit something report a "
         f"closest approach off their bounced path's, by {error.min():.3g} to {error.max():.3g} m")
+
+
+def test_a_bat_per_body_must_have_one_motion_per_body():
+    """The compiled step reads each body's bat by its index without checking it: a motion
+    count that is neither one nor the bodies' is refused before it reads past the end."""
+    sim = simulator()
+    state = BodyState.from_arrays([2.0, 3.0, 4.0], 0.3, 0.0, 0.0, -1.0, 0.0, 0)
+    bat = BatMotion(np.zeros(2), np.ones(2), np.full(2, 0.02), np.ones(2), 0.02)
+    with pytest.raises(ValueError, match="3 motions, got 2"):
+        sim.step(state, bat, noise_stddev=0.0)
