@@ -67,6 +67,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
@@ -712,21 +713,43 @@ def ray_depths_in_box(camera: CameraConfig, u: np.ndarray, box):
 
 def cross_rays(first: CameraConfig, u1: np.ndarray, second: CameraConfig, u2: np.ndarray):
     """Where the rays ``u1`` of ``first`` and ``u2`` of ``second`` cross: (N, 2) points, and
-    (N,) bool where they cross in front of both cameras at MIN_CROSSING or more."""
-    def direction(camera, u):
-        ax, ay = camera.axis
-        scale = np.asarray(u) / camera.focal_length
-        d = np.stack([ax - scale * ay, ay + scale * ax], axis=1)
-        return d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    (N,) bool where they cross in front of both cameras at MIN_CROSSING or more. Compiled:
+    every frame crosses the two silhouettes' central rays, and as numpy passes over arrays of
+    one that took 0.1 ms, a sixth of an update at N = 200."""
+    return _cross_rays(*_ray_frame(first), np.ascontiguousarray(u1, dtype=float),
+                       *_ray_frame(second), np.ascontiguousarray(u2, dtype=float),
+                       math.sin(MIN_CROSSING))
 
-    d1, d2 = direction(first, u1), direction(second, u2)
-    gap = np.subtract(second.center, first.center)
-    det = d1[:, 0] * -d2[:, 1] + d2[:, 0] * d1[:, 1]
-    safe = np.where(np.abs(det) > 1e-12, det, 1.0)
-    t1 = (gap[0] * -d2[:, 1] + d2[:, 0] * gap[1]) / safe
-    t2 = (d1[:, 0] * gap[1] - d1[:, 1] * gap[0]) / safe
-    ok = (np.abs(det) >= math.sin(MIN_CROSSING)) & (t1 > 0) & (t2 > 0)
-    return np.asarray(first.center) + t1[:, None] * d1, ok
+
+def _ray_frame(camera: CameraConfig) -> tuple[float, float, float, float, float]:
+    (ax, ay), (cx, cy) = camera.axis, camera.center
+    return float(ax), float(ay), float(camera.focal_length), float(cx), float(cy)
+
+
+@njit(cache=True)
+def _cross_rays(ax1, ay1, f1, cx1, cy1, u1, ax2, ay2, f2, cx2, cy2, u2, min_sine):
+    point = np.empty((len(u1), 2))
+    ok = np.empty(len(u1), dtype=np.bool_)
+    gx, gy = cx2 - cx1, cy2 - cy1
+    for i in range(len(u1)):
+        d1x, d1y = _ray_direction(ax1, ay1, u1[i] / f1)
+        d2x, d2y = _ray_direction(ax2, ay2, u2[i] / f2)
+        det = d1x * -d2y + d2x * d1y
+        safe = det if abs(det) > 1e-12 else 1.0
+        t1 = (gx * -d2y + d2x * gy) / safe
+        t2 = (d1x * gy - d1y * gx) / safe
+        ok[i] = abs(det) >= min_sine and t1 > 0 and t2 > 0
+        point[i, 0], point[i, 1] = cx1 + t1 * d1x, cy1 + t1 * d1y
+    return point, ok
+
+
+@njit(cache=True, inline="always")
+def _ray_direction(ax, ay, scale):
+    """Unit direction of the ray at screen coordinate ``scale`` (u / f) of a camera looking
+    along (ax, ay)."""
+    dx, dy = ax - scale * ay, ay + scale * ax
+    norm = math.hypot(dx, dy)
+    return dx / norm, dy / norm
 
 
 def _log_sum_exp(values: np.ndarray) -> float:

@@ -5,7 +5,8 @@ narrow phase of :mod:`~planar_batting_ros.core.contact_geometry`, ballistic flig
 :mod:`~planar_batting_ros.core.flight`, the impact law of :mod:`~planar_batting_ros.core.impact`,
 the end-of-step projection of :mod:`~planar_batting_ros.core.projection`), the bat's bounds
 (:mod:`~planar_batting_ros.core.bat`), the support function and point distance
-(:mod:`~planar_batting_ros.core.shapes`), the camera projection, the particle set's moments
+(:mod:`~planar_batting_ros.core.shapes`), the camera projection, the crossing of two cameras'
+rays (:mod:`~planar_batting_ros.core.estimator`), the particle set's moments
 (:mod:`~planar_batting_ros.core.moments`) and covariance
 (:mod:`~planar_batting_ros.core.roughening`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
@@ -22,6 +23,7 @@ import numpy as np
 from planar_batting_ros.core import camera
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.estimator import cross_rays
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.roughening import weighted_state_covariance
@@ -56,6 +58,7 @@ def compile_kernels() -> None:
     on_screen = camera.CameraReading(True, -0.1, 0.1)
     camera.image_log_likelihood(shapes, state, side, on_screen, camera.DEFAULT_FLOOR, 0)
     camera.log_likelihood(on_screen, *camera.project(shapes, state, side), side)
+    cross_rays(config.cameras[0], np.zeros(1), config.cameras[-1], np.zeros(1))
     weighted_state_covariance(state, np.full(len(state), 1.0 / len(state)))
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))
