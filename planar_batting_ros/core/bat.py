@@ -57,17 +57,18 @@ class BatMotion:
     def _bounds(self):
         values = (self.theta0, self.rate0, self.theta1, self.rate1)
         if self.shared:  # the world's and the filter's bat, every step: the cheapest arrays
-            fields = [np.array((float(v),)) for v in values]
+            fields = np.array([[float(v)] for v in values])
         else:
             fields = [np.ascontiguousarray(f) for f in np.broadcast_arrays(
                 *(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))]
         T = float(self.duration)
         return motion_bounds(*fields, T, T ** 2, T ** 3)
 
-    @property
+    @cached_property
     def shared(self) -> bool:
         """One motion for every body (scalar fields), not one per body."""
-        return not any(np.ndim(v) for v in (self.theta0, self.rate0, self.theta1, self.rate1))
+        return not any(isinstance(v, np.ndarray) and v.ndim
+                       for v in (self.theta0, self.rate0, self.theta1, self.rate1))
 
     def bounds(self):
         """``(table, max_rate, max_acceleration)``: the coefficients (M, 4) of

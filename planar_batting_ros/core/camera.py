@@ -269,6 +269,8 @@ def observe(u_low, u_high, in_front, camera: CameraConfig,
     -------
     A :class:`CameraReading` of the same shape as the inputs (scalars for scalar inputs).
     """
+    if not any(np.ndim(v) for v in (u_low, u_high, in_front)):
+        return _observe_one(float(u_low), float(u_high), bool(in_front), camera, rng)
     u_low, u_high, in_front = np.broadcast_arrays(
         np.asarray(u_low, dtype=float), np.asarray(u_high, dtype=float), np.asarray(in_front))
     noisy = np.stack([u_low, u_high]) + camera.noise_stddev * rng.standard_normal(
@@ -278,9 +280,25 @@ def observe(u_low, u_high, in_front, camera: CameraConfig,
     visible = in_front.astype(bool) & (high >= -w) & (low <= w)
     u_min = np.where(visible, np.clip(low, -w, w), np.nan)
     u_max = np.where(visible, np.clip(high, -w, w), np.nan)
-    if u_low.ndim == 0:
-        return CameraReading(bool(visible), float(u_min), float(u_max))
     return CameraReading(visible, u_min, u_max)
+
+
+def _observe_one(u_low: float, u_high: float, in_front: bool, camera: CameraConfig,
+                 rng: np.random.Generator) -> CameraReading:
+    """:func:`observe` of one body, in floats (the same draws and operations): the world's
+    cameras read one object 50 times a second, and numpy's calls on scalars cost more than
+    the arithmetic."""
+    z = rng.standard_normal(2)
+    low = u_low + camera.noise_stddev * float(z[0])
+    high = u_high + camera.noise_stddev * float(z[1])
+    if math.isnan(low) or math.isnan(high):
+        low = high = math.nan
+    elif high < low:
+        low, high = high, low
+    w = camera.screen_half_width
+    if not (in_front and high >= -w and low <= w):
+        return CameraReading(False, math.nan, math.nan)
+    return CameraReading(True, min(max(low, -w), w), min(max(high, -w), w))
 
 
 def _log_endpoint(value: float, mu: np.ndarray, camera: CameraConfig) -> np.ndarray:
