@@ -10,9 +10,9 @@ from each body's time until no contact is left or ``max_events`` passed; then fl
 to the step's end and project what still overlaps
 (:func:`~planar_batting_ros.core.projection.project_overlaps`).
 
-The loop was numpy passes over the bodies in contact. A step of a few bodies cost 1-3 ms of
-numpy calls (some 740 of them), whatever the arithmetic, and the planner's rollouts, the
-filter's prediction and the world's one body all take many such steps. Compiled, the
+The loop was numpy passes over the bodies in contact. A step of a few bodies cost 0.5-0.7 ms of
+numpy calls (some 740 of them) on an idle machine, whatever the arithmetic, and the planner's
+rollouts, the filter's prediction and the world's one body all take many such steps. Compiled, the
 arithmetic is the same operation for operation and the impulse noise is drawn from the same
 ``numpy.random.Generator`` in the same order (numba draws its streams bit for bit as numpy
 does), so every step's result is what the numpy loop gave.
