@@ -131,7 +131,7 @@ def motion_bounds(theta0, rate0, theta1, rate1, duration, square, cube):
         vertex = min(max(-c2 / (3 * c3), 0.0), duration) if c3 != 0 else 0.0
         max_rate[i] = max(abs(rate0[i]), abs(rate1[i]),
                           abs(c1 + vertex * (2 * c2 + 3 * vertex * c3)))
-        max_acceleration[i] = max(abs(2 * c2 + 6 * c3 * 0.0), abs(2 * c2 + 6 * c3 * duration))
+        max_acceleration[i] = max(abs(2 * c2), abs(2 * c2 + 6 * c3 * duration))
     return table, max_rate, max_acceleration
 
 

@@ -76,6 +76,7 @@ import numpy as np
 from numba import njit, prange
 from scipy.special import log_ndtr
 
+from planar_batting_ros.core.bat import clip_float
 from planar_batting_ros.core.config import CameraConfig
 from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
 from planar_batting_ros.core.shapes import ShapeCatalog, support_at
@@ -298,7 +299,7 @@ def _observe_one(u_low: float, u_high: float, in_front: bool, camera: CameraConf
     w = camera.screen_half_width
     if not (in_front and high >= -w and low <= w):
         return CameraReading(False, math.nan, math.nan)
-    return CameraReading(True, min(max(low, -w), w), min(max(high, -w), w))
+    return CameraReading(True, clip_float(low, -w, w), clip_float(high, -w, w))
 
 
 def _log_endpoint(value: float, mu: np.ndarray, camera: CameraConfig) -> np.ndarray:

@@ -161,6 +161,10 @@ class Simulator:
         self.feature_names = tuple(w.name for w in config.walls) + ("bat",)
         self._shape_tables = (self._support_slope, self._support_bend, shapes.mass,
                               shapes.inertia)
+        # The impact law's constants as the compiled loop takes them (the noise's sigma,
+        # which each step may set, is appended per step).
+        self._impact_law = (float(config.restitution), float(config.tangential_restitution),
+                            float(config.friction), float(config.resting_speed))
         self._event_limits = (int(max_events), PLASTIC_AFTER, JAM_GAP, GRAZE_TOLERANCE,
                               MAX_SAMPLES, PROJECTION_PASSES)
         self._geometry = (*shapes.tables, np.ascontiguousarray(self._wall_normal),
@@ -322,14 +326,12 @@ class Simulator:
                 closest = self.closest_approach(state.position, state.velocity, duration, target)
             self.fly(state, duration)
             return StepResult(Impacts.none(), closest, 0.0)
-        law = (float(cfg.restitution), float(cfg.tangential_restitution), float(cfg.friction),
-               float(cfg.resting_speed), float(sigma))
         track = target is not None
         impacts, closest, correction = step_bodies(
             self._geometry, state.position, state.velocity, state.angle, state.angular_velocity,
             state.shape, body, feature, (table, max_rate, max_acceleration, duration),
-            self._shape_tables, law, self._event_limits, self.gravity, self._gravity_norm,
-            rng if sigma > 0 else None,
+            self._shape_tables, (*self._impact_law, float(sigma)), self._event_limits,
+            self.gravity, self._gravity_norm, rng if sigma > 0 else None,
             np.asarray(target, dtype=float) if track else self.gravity, track)
         return StepResult(Impacts(*impacts), closest if track else None, correction)
 
