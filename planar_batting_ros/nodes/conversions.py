@@ -282,8 +282,9 @@ def plan_from_message(msg: BatPlan) -> bat_plans.BatPlan:
         planning_time=msg.planning_time, stamp=_plan_seconds(msg.header.stamp))
 
 
-def planner_status(stamp: float, planning_time: float) -> PlannerStatus:
+def planner_status(stamp: float, planning_time: float, idle: bool = False) -> PlannerStatus:
     msg = PlannerStatus()
     msg.header.stamp = to_time(stamp)
     msg.planning_time = float(planning_time)
+    msg.idle = bool(idle)
     return msg

@@ -11,7 +11,11 @@ on a loaded machine), the executor keeps taking the beliefs that arrive, and the
 starts from the latest of them instead of working through a backlog of stale ones. Once a belief is
 handled (a plan published of it or not) the node says so on ``planner/status`` (PlannerStatus,
 stamped with the belief's stamp): a world_sim paced by it (``paced_by:=planner/status``) holds sim
-time until then, so that decisions take no sim time. A strike decided too late (its strike time
+time until then, so that decisions take no sim time. While it has nothing to decide on, the node
+repeats its newest handled stamp every ``IDLE_STATUS_PERIOD`` with ``idle`` set: a frame lost on
+its way (published before a subscription matched, a camera or the estimator restarted) would
+otherwise hold a paced clock for good. A decision still running after ``SLOW_DECISION`` seconds
+has every thread's stack written to the node's log, once. A strike decided too late (its strike time
 already past on the node's clock when the decision is done: a long decision near the contact) is
 not published, with a warning: the bat controller would refuse it and hold, while the plan it
 follows is still the best one it has. A closed-loop strategy publishes HOLD until its first belief;
@@ -30,6 +34,7 @@ and joint states as sensor streams; plans and statuses as events.
 from __future__ import annotations
 
 import dataclasses
+import faulthandler
 import sys
 import threading
 import time
@@ -65,6 +70,8 @@ PAIRING_WINDOW = 1.0  # [s] a belief waits this long (in stamps) for its particl
 # [s] of wall time a belief waits for its particle set before it is given up as handled: paced,
 # sim time waits for it, and no later stamp would come to make the window pass.
 PAIRING_TIMEOUT = 1.0
+IDLE_STATUS_PERIOD = 0.25  # [s] of wall time between the statuses of an idle planner
+SLOW_DECISION = 60.0  # [s] of wall time after which a running decision's stacks are logged
 
 
 def declare_planner_settings(node: Node) -> PlannerConfig:
@@ -118,6 +125,8 @@ class Planner(Node):
         self._newest = None  # (era, stamp, Belief, ParticleSet) waiting for the decision thread
         self.jumps = TimeJumps()
         self.era = 0  # how many times sim time went back
+        self.newest_handled = 0.0  # the newest stamp handled in this era [s]
+        self._deciding = False  # the decision thread holds a paired belief
         self._core_era = 0  # the era the core's plan belongs to
         self._wake, self._stop = threading.Event(), threading.Event()
         self._failure: Exception | None = None
@@ -127,6 +136,7 @@ class Planner(Node):
         self.plan_pub = tolerant_publisher(self, BatPlan, "planner/bat_plan", EVENT_QOS)
         self.status_pub = tolerant_publisher(self, PlannerStatus, "planner/status", EVENT_QOS)
         self.create_timer(0.25 * PAIRING_TIMEOUT, self._give_up_unpaired, clock=Clock())
+        self.create_timer(IDLE_STATUS_PERIOD, self._say_if_idle, clock=Clock())
         self.create_subscription(JointState, "joint_states", self._on_joint, SENSOR_QOS)
         self.create_subscription(Belief, "estimator/belief", self._on_belief, SENSOR_QOS)
         self.create_subscription(ParticleSet, "estimator/particles", self._on_particles,
@@ -148,6 +158,7 @@ class Planner(Node):
                                   f"{stamp:.3f} s ({stream}): starting again")
         with self._newest_lock:
             self.era += 1
+            self.newest_handled = 0.0
             self.beliefs.clear()
             self.particle_sets.clear()
             self._newest = None
@@ -222,9 +233,15 @@ class Planner(Node):
                 self._wake.clear()
                 with self._newest_lock:
                     paired, self._newest = self._newest, None
+                    self._deciding = paired is not None
                 if paired is not None and not self._stop.is_set():
                     started = time.perf_counter()
-                    self._decide(*paired)
+                    faulthandler.dump_traceback_later(SLOW_DECISION, file=sys.stderr)
+                    try:
+                        self._decide(*paired)
+                    finally:
+                        faulthandler.cancel_dump_traceback_later()
+                        self._deciding = False
                     self._handled(*paired[:2], time.perf_counter() - started)
         except Exception as error:  # noqa: BLE001 - handed to the main thread
             if self._stop.is_set() or not self.context.ok():
@@ -253,7 +270,19 @@ class Planner(Node):
         """Say on planner/status that the belief of ``stamp`` is handled (what paces sim
         time); a belief of before a jump back paces nothing."""
         if era == self.era:
-            self.status_pub.publish(conversions.planner_status(stamp, planning_time))
+            self.newest_handled = max(self.newest_handled, stamp)
+            self.status_pub.publish(conversions.planner_status(stamp, planning_time,
+                                                               self._idle()))
+
+    def _idle(self) -> bool:
+        """Nothing to decide on: no decision running or waiting, no belief waiting for its
+        particle set (a particle set waiting for its belief does not count: that belief may
+        have been lost, and nothing else would ever end the wait)."""
+        return not (self._deciding or self._newest is not None or self.beliefs)
+
+    def _say_if_idle(self) -> None:
+        if self._idle():
+            self.status_pub.publish(conversions.planner_status(self.newest_handled, 0.0, True))
 
     def _forget_before(self, stamp: float) -> None:
         """Drop unpaired messages stamped before ``stamp`` (their partner was lost)."""

@@ -21,7 +21,11 @@ physics steps per wall tick as the factor asks, up to ``max_steps_per_tick``). P
 has handled: while the planner decides, sim time waits for it, as in Table I's lockstep runs,
 instead of the bat striking late. A hold banks at most that lead of wall time, so the
 real-time factor stays the speed limit; a hold of more than ``HELD_WARNING`` seconds is
-reported (a pacer that never answers holds the clock for good). Sim time starts once the
+reported (a pacer that never answers holds the clock for good). A pacer that says it is idle
+(``PlannerStatus.idle``) for ``IDLE_PACER_GRACE`` seconds of wall time without catching up has
+lost a frame on the way (a segment or a belief published before its subscription matched, a
+camera or the estimator restarted): sim time then goes on a frame, with a warning, instead of
+waiting for a stamp that will never come. Sim time starts once the
 pacer's publisher is there (or ``wait_timeout`` has passed). Before the first
 step it waits until each topic named in ``wait_for_subscribers`` has its subscribers (one, or
 ``count`` for an entry ``topic=count``; for its own topics, subscriptions matched to its
@@ -67,6 +71,9 @@ from planar_batting_ros.nodes.common import (
 WALL_TICK = 0.005  # [s] wall-clock period of the stepping thread
 MARKER_PERIOD = 0.1  # [s] of sim time between world/markers, for viewers
 HELD_WARNING = 10.0  # [s] of wall time held by the pacer before a warning
+# [s] of wall time a pacer may stay idle behind the clock before sim time goes on a frame: far
+# longer than a frame takes from the camera to the planner, even on a loaded machine
+IDLE_PACER_GRACE = 1.0
 
 
 class WorldSim(Node):
@@ -133,6 +140,8 @@ class WorldSim(Node):
         self.pace_lead = None  # [s] of sim time beyond the newest stamp handled; None: unpaced
         self.handled = 0.0  # the newest stamp the pacer has handled [s]
         self._held_since = None
+        self._idle_since = None  # wall time of the first idle status of this hold [s]
+        self.frames_released = 0  # frames sim time went on for an idle pacer
         if paced_by:
             try:
                 self.resolve_topic_name(paced_by)
@@ -170,8 +179,32 @@ class WorldSim(Node):
     def _on_status(self, msg: PlannerStatus) -> None:
         stamp = conversions.to_seconds(msg.header.stamp)
         # A stamp ahead of this clock is another run's (a pacer that outlived a restart).
-        if stamp <= self.rig.time + 1e-9:
-            self.handled = max(self.handled, stamp)
+        if stamp > self.rig.time + 1e-9:
+            return
+        if stamp > self.handled:
+            self.handled, self._idle_since = stamp, None
+        elif msg.idle and self._holding():
+            now = time.monotonic()
+            self._idle_since = self._idle_since or now
+            if now - self._idle_since >= IDLE_PACER_GRACE:
+                self._release(now - self._idle_since)
+
+    def _holding(self) -> bool:
+        """Sim time is at the pacer's limit: the next step waits for it."""
+        return self.rig.time + 0.5 * self.rig.physics_period >= self.handled + self.pace_lead
+
+    def _release(self, idle: float) -> None:
+        """Let sim time go on a frame past an idle pacer, as though it had handled the frame
+        it is held at."""
+        behind = self.handled
+        self.handled, self._idle_since = self.rig.time, None
+        self.frames_released += 1
+        self.get_logger().warning(
+            f"world_sim: the pacer has been idle for {idle:.1f} s with {behind:.3f} s its "
+            f"newest stamp, sim time {self.rig.time:.3f} s: a camera frame or a belief did not "
+            f"reach it (published before a subscription matched, or a node restarted); sim "
+            f"time goes on a frame ({self.frames_released} so far)",
+            throttle_duration_sec=5.0)
 
     def _paced(self, target: float) -> float:
         """The wall clock's target, held to the pacer's lead (and the wall clock kept within
@@ -230,7 +263,9 @@ class WorldSim(Node):
         self._stop.set()
         self._stepper.join(timeout=5.0)
         # Printed, not logged: at shutdown the logging context may already be gone.
-        print(f"world_sim: {self.rig.time:.3f} s of sim time"
+        released = (f", {self.frames_released} frames gone on past an idle pacer"
+                    if self.pace_lead is not None else "")
+        print(f"world_sim: {self.rig.time:.3f} s of sim time{released}"
               f"{refusals(self._own_publishers.values())}", file=sys.stderr, flush=True)
         if self._failure is not None:
             raise self._failure

@@ -32,6 +32,15 @@ def processes_of(run_directory: Path):
     return pids
 
 
+def log_tails(run_directory: Path, lines: int = 15) -> str:
+    """The last lines of every node's log of the run, for a failure's message."""
+    tails = []
+    for log in sorted((run_directory / "logs").glob("*.log")):
+        tail = log.read_text(errors="replace").splitlines()[-lines:]
+        tails += [f"--- {log.name}", *tail]
+    return "\n".join(tails)
+
+
 def start_run(ros_env, run_directory, *options):
     return subprocess.Popen([*COMMAND, "--output", str(run_directory), *options], env=ros_env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -57,12 +66,22 @@ def run_directory(tmp_path):
     assert not left, f"processes of the run were left running: {left}"
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)
 def test_a_short_trial_runs_end_to_end(ros_env, run_directory):
     declared = launching.node_executables()
     run = start_run(ros_env, run_directory, "--duration", "5", "--seed", "4",
                     "--particles", "200")
-    out, err = run.communicate(timeout=START_DEADLINE + TRIAL_DEADLINE)
+    try:
+        out, err = run.communicate(timeout=START_DEADLINE + TRIAL_DEADLINE)
+    except subprocess.TimeoutExpired:
+        run.send_signal(signal.SIGINT)  # the run stops its graph and prints what it saw
+        try:
+            out, err = run.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            run.kill()
+            out, err = run.communicate()
+        raise AssertionError(f"the run did not end within {START_DEADLINE + TRIAL_DEADLINE:g} "
+                             f"s\n{out}\n{err}\n{log_tails(run_directory)}") from None
     assert run.returncode == 0, f"{out}\n{err}"
     assert "Traceback" not in out + err
     for name in ("world_sim", "camera_side", "camera_overhead", "estimator"):
