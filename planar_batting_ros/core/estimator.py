@@ -388,20 +388,9 @@ class ParticleFilter:
     def _tempering_step(self, log_likelihood: np.ndarray, remaining: float) -> float:
         """The largest exponent ``b <= remaining`` of the likelihood after which the pose
         hypotheses' effective number is still ``resample_threshold * G`` (by bisection)."""
-        target = self.config.resample_threshold * self.pose_count
-
-        def effective(step: float) -> float:
-            log_w = self.log_weights + step * log_likelihood
-            w = self._pose_weights(np.exp(log_w - log_w.max()))
-            return float(w.sum() ** 2 / np.sum(w * w))
-
-        if effective(remaining) >= target:
-            return remaining
-        low, high = 0.0, remaining
-        for _ in range(TEMPERING_BISECTIONS):
-            middle = 0.5 * (low + high)
-            low, high = (middle, high) if effective(middle) >= target else (low, middle)
-        return max(low, MIN_TEMPERING_STEP * remaining)
+        return _tempering_search(self.log_weights, log_likelihood, self.shape_count,
+                                 self.config.resample_threshold * self.pose_count, remaining,
+                                 TEMPERING_BISECTIONS, MIN_TEMPERING_STEP)
 
     def _predict(self, stamp: float, track: JointTrack) -> None:
         self.simulator.step_through(self.particles, track, self.time, stamp,
@@ -709,6 +698,44 @@ def ray_depths_in_box(camera: CameraConfig, u: np.ndarray, box):
         t_high = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
         low, high = np.maximum(low, t_low), np.minimum(high, t_high)
     return low, high
+
+
+@njit(cache=True)
+def _tempering_search(log_weights, log_likelihood, group, target, remaining, bisections,
+                      least):
+    """:meth:`ParticleFilter._tempering_step`'s bisection, compiled: as numpy passes over the
+    set, its four or so trial exponents an update were a tenth of the filter's time at
+    N = 200. The step is a dyadic fraction of ``remaining`` fixed by comparisons alone, so
+    the order of the sums does not change it (short of an exact tie)."""
+    scratch = np.empty(len(log_weights))
+    if _effective_poses(log_weights, log_likelihood, remaining, group, scratch) >= target:
+        return remaining
+    low, high = 0.0, remaining
+    for _ in range(bisections):
+        middle = 0.5 * (low + high)
+        if _effective_poses(log_weights, log_likelihood, middle, group, scratch) >= target:
+            low = middle
+        else:
+            high = middle
+    return max(low, least * remaining)
+
+
+@njit(cache=True, inline="always")
+def _effective_poses(log_weights, log_likelihood, step, group, scratch):
+    """The effective number of pose hypotheses (``group`` consecutive members each) of the
+    weights ``log_weights + step * log_likelihood``."""
+    top = -np.inf
+    for i in range(len(log_weights)):
+        scratch[i] = log_weights[i] + step * log_likelihood[i]
+        top = max(top, scratch[i])
+    total = square = 0.0
+    for start in range(0, len(log_weights), group):
+        pose = 0.0
+        for i in range(start, start + group):
+            pose += math.exp(scratch[i] - top)
+        total += pose
+        square += pose * pose
+    return total * total / square
 
 
 def cross_rays(first: CameraConfig, u1: np.ndarray, second: CameraConfig, u2: np.ndarray):
