@@ -56,12 +56,15 @@ class BatMotion:
     @cached_property
     def _bounds(self):
         values = (self.theta0, self.rate0, self.theta1, self.rate1)
-        if self.shared:  # the world's and the filter's bat, every step: the cheapest arrays
-            fields = np.array([[float(v)] for v in values])
-        else:
-            fields = [np.ascontiguousarray(f) for f in np.broadcast_arrays(
-                *(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))]
         T = float(self.duration)
+        if self.shared:  # the world's and the filter's bat, every step: in floats
+            theta0, rate0, theta1, rate1 = map(float, values)
+            c1, c2, c3, max_rate, max_acceleration = motion_terms.py_func(
+                theta0, rate0, theta1, rate1, T, T ** 2, T ** 3)
+            return (np.array([[theta0, c1, c2, c3]]), np.array([max_rate]),
+                    np.array([max_acceleration]))
+        fields = [np.ascontiguousarray(f) for f in np.broadcast_arrays(
+            *(np.atleast_1d(np.asarray(v, dtype=float)) for v in values))]
         return motion_bounds(*fields, T, T ** 2, T ** 3)
 
     @cached_property
@@ -122,17 +125,26 @@ def motion_bounds(theta0, rate0, theta1, rate1, duration, square, cube):
     max_rate = np.empty(count)
     max_acceleration = np.empty(count)
     for i in range(count):
-        d = theta1[i] - theta0[i]
-        c1 = rate0[i]
-        c2 = (3 * d - (2 * rate0[i] + rate1[i]) * duration) / square
-        c3 = (-2 * d + (rate0[i] + rate1[i]) * duration) / cube
+        c1, c2, c3, max_rate[i], max_acceleration[i] = motion_terms(
+            theta0[i], rate0[i], theta1[i], rate1[i], duration, square, cube)
         table[i, 0], table[i, 1], table[i, 2], table[i, 3] = theta0[i], c1, c2, c3
-        # The rate is quadratic in s: its extremes are the ends and the vertex.
-        vertex = min(max(-c2 / (3 * c3), 0.0), duration) if c3 != 0 else 0.0
-        max_rate[i] = max(abs(rate0[i]), abs(rate1[i]),
-                          abs(c1 + vertex * (2 * c2 + 3 * vertex * c3)))
-        max_acceleration[i] = max(abs(2 * c2), abs(2 * c2 + 6 * c3 * duration))
     return table, max_rate, max_acceleration
+
+
+@njit(cache=True, inline="always")
+def motion_terms(theta0, rate0, theta1, rate1, duration, square, cube):
+    """One motion's c1, c2, c3, largest |theta'| and largest |theta''| (see
+    :func:`motion_bounds`); a shared bat calls it as Python (``py_func``), in floats, the
+    operations the same."""
+    d = theta1 - theta0
+    c1 = rate0
+    c2 = (3 * d - (2 * rate0 + rate1) * duration) / square
+    c3 = (-2 * d + (rate0 + rate1) * duration) / cube
+    # The rate is quadratic in s: its extremes are the ends and the vertex.
+    vertex = min(max(-c2 / (3 * c3), 0.0), duration) if c3 != 0 else 0.0
+    max_rate = max(abs(rate0), abs(rate1), abs(c1 + vertex * (2 * c2 + 3 * vertex * c3)))
+    max_acceleration = max(abs(2 * c2), abs(2 * c2 + 6 * c3 * duration))
+    return c1, c2, c3, max_rate, max_acceleration
 
 
 ROUNDING_RATE = 1e-12  # [rad/s] rates this small are rounding, not motion

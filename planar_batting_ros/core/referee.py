@@ -38,8 +38,21 @@ class Referee:
         -------
         (N, D) bool: a new pass of body i at tolerance j in this step.
         """
+        if len(closest) == 1:
+            return self._update_one(float(closest[0]), position[0], bool(live[0]))
         entered = (closest[:, None] < self.deltas) & ~self.inside & live[:, None]
         end = np.hypot(*(position - self.center).T)
         self.inside = (end[:, None] < self.deltas) & live[:, None]
         self.passes += entered.sum(axis=0)
         return entered
+
+    def _update_one(self, closest: float, position: np.ndarray, live: bool) -> np.ndarray:
+        # The world's one object, every physics step: numpy's passes over arrays of one cost
+        # 25 us a step, as much as the object's flight.
+        end = float(np.hypot(position[0] - self.center[0], position[1] - self.center[1]))
+        deltas = self.deltas.tolist()
+        entered = [live and closest < d and not was
+                   for d, was in zip(deltas, self.inside[0].tolist())]
+        self.inside = np.array([[live and end < d for d in deltas]])
+        self.passes += entered
+        return np.array([entered])
