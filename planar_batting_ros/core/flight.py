@@ -45,6 +45,22 @@ def fly_body(position, velocity, angle, spin, i, tau, gx, gy):
 
 
 @njit(cache=True)
+def fly_all(position, velocity, angle, spin, duration, gravity, target, track):
+    """Every body by ``duration`` [s] of exact flight, in place; with ``track``, each centre
+    of mass's closest distance to ``target`` over it first ((N,) [m]; else empty). The
+    physics step of bodies that nothing can reach (most of the world's object's steps), in
+    one call instead of two behind their argument preparation."""
+    distance = np.empty(len(position) if track else 0)
+    for i in range(len(position)):
+        if track:
+            distance[i] = closest_distance(position[i, 0], position[i, 1], velocity[i, 0],
+                                           velocity[i, 1], duration, target[0], target[1],
+                                           gravity[0], gravity[1])
+        fly_body(position, velocity, angle, spin, i, duration, gravity[0], gravity[1])
+    return distance
+
+
+@njit(cache=True)
 def closest_distances(position, velocity, duration, target, gravity):
     """(N,) closest distance [m] of each centre of mass to ``target`` (2,) over its flight of
     ``duration[i]`` [s]; position, velocity (N, 2) [m, m/s], gravity (2,) [m/s^2]."""

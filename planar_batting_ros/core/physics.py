@@ -84,7 +84,7 @@ from planar_batting_ros.core.contact_geometry import (
     sample_counts,
 )
 from planar_batting_ros.core.event_loop import step_bodies
-from planar_batting_ros.core.flight import closest_distances, fly_bodies
+from planar_batting_ros.core.flight import closest_distances, fly_all, fly_bodies
 from planar_batting_ros.core.parallel_rows import start_threads
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -320,13 +320,12 @@ class Simulator:
         body, feature = candidate_pairs(self._geometry, state.position, state.velocity,
                                         state.shape, float(cfg.drain_height), duration,
                                         np.ascontiguousarray(table[:, 0]), max_rate)
-        if not len(body):  # nothing within reach: flight (most steps of the world's object)
-            closest = None
-            if target is not None:
-                closest = self.closest_approach(state.position, state.velocity, duration, target)
-            self.fly(state, duration)
-            return StepResult(Impacts.none(), closest, 0.0)
         track = target is not None
+        if not len(body):  # nothing within reach: flight (most steps of the world's object)
+            closest = fly_all(state.position, state.velocity, state.angle,
+                              state.angular_velocity, duration, self.gravity,
+                              np.asarray(target, dtype=float) if track else self.gravity, track)
+            return StepResult(Impacts.none(), closest if track else None, 0.0)
         impacts, closest, correction = step_bodies(
             self._geometry, state.position, state.velocity, state.angle, state.angular_velocity,
             state.shape, body, feature, (table, max_rate, max_acceleration, duration),

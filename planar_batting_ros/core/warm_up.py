@@ -50,6 +50,9 @@ def compile_kernels() -> None:
     simulator.step(state.copy(), BatMotion(0.0, 0.5, 0.01, 0.5, 0.02), noise_stddev=0.0,
                    target=config.goal.center)
     simulator.step(state, BatMotion(0.0, 0.5, 0.01, 0.5, 0.02), np.random.default_rng(0))
+    in_flight = BodyState.from_arrays([4.0], [4.0], 0.0, [0.5], [0.5], 0.0, [1])  # nothing near
+    simulator.step(in_flight, BatMotion.hold(0.0, 0.005), noise_stddev=0.0,
+                   target=config.goal.center)
     simulator.gaps(state, 0.0)
     shapes.support(state.shape, state.angle, order=2)
     shapes.point_distance(state.position + 1.0, state.position, state.angle, state.shape)
