@@ -183,7 +183,7 @@ class WorldSim(Node):
             return
         if stamp > self.handled:
             self.handled, self._idle_since = stamp, None
-        elif msg.idle and self._holding():
+        elif msg.idle and not self._finished and self._holding():
             now = time.monotonic()
             self._idle_since = self._idle_since or now
             if now - self._idle_since >= IDLE_PACER_GRACE:
