@@ -213,7 +213,7 @@ class WorldSim(Node):
         ahead = target - (limit + self.pace_lead)
         if ahead > 0.0:
             self._wall_start += ahead / self.real_time_factor
-        if target < limit or self.rig.time + 0.5 * self.rig.physics_period < limit:
+        if target < limit or not self._holding():
             self._held_since = None
         else:
             now = time.monotonic()
