@@ -29,9 +29,19 @@ the members part, as their outlines touch differently. One update,
 
    the shape posterior (each shape's total weight) and the effective sample size.
 4. *Resampling* of hypotheses (systematic by default) when their effective number, from the
-   hypotheses' total weights ``W_g``, falls below ``resample_threshold * G``. A drawn
-   hypothesis keeps its members and their weights within it, ``w_gk / W_g``: the shape's
-   evidence survives resampling (the expected weight of every particle is unchanged). Then:
+   hypotheses' total weights ``W_g``, falls below ``resample_threshold * G``. The drawn
+   hypotheses keep their shared centre of mass and velocity; each shape's members are drawn
+   afresh, by their own weights among that shape's members and independently of the poses
+   (a drawn member's angle and spin go to a drawn pose), and every member then weighs its
+   shape's posterior ``P_k``, which resampling leaves exactly as it was. Drawn with their
+   hypotheses, as they were before, a shape's members lived or died by the weight of the
+   other shapes' members beside them: a shape whose silhouette needs the angle and the spin
+   both right (an elongated or a three-fold one) lost its good ones to the disk's and egg's,
+   which fit at any angle: on seeds 0-79 (160 serves) the rounded triangle was named (0.9)
+   3 s after the serve in 2 of its 28 serves (11 now), all shapes in 66 % (81 % now). The
+   members' angles then meet
+   poses other than their own, a mean-field step that the set's spread of a few millimetres
+   after a few frames makes small. Then:
 
    - *roughening* (:mod:`~planar_batting_ros.core.roughening`): Gaussian jitter shaped like the
      set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
@@ -438,8 +448,10 @@ class ParticleFilter:
     # -- resampling, roughening, recovery ---------------------------------------------------
 
     def _resample_set(self, pose_weights, injected: int, readings, bat_angle: float) -> None:
-        """Draw hypotheses by their total weights, keeping their members' weights within them;
-        roughen them; replace ``injected`` hypotheses by fresh ones from the readings."""
+        """Draw the hypotheses' shared centres of mass by the hypotheses' total weights and
+        each shape's angles and spins by that shape's members' own weights, every member then
+        weighing its shape's posterior; roughen them; replace ``injected`` hypotheses by fresh
+        ones from the readings."""
         g, s = self.pose_count, self.shape_count
         chosen = self._resample(pose_weights / pose_weights.sum(), g - injected, self.rng)
         rows = (chosen[:, None] * s + np.arange(s)).ravel()
@@ -447,9 +459,16 @@ class ParticleFilter:
         covariance = weighted_state_covariance(self.particles, weights)
         own = self._own_kernels(weights)[self.particles.shape[:s]]
         kept = self.particles.take(rows)
-        # Only chosen poses have weight: the log of an underflowed one's would warn.
-        within = (self.log_weights.reshape(g, s)[chosen]
-                  - np.log(pose_weights[chosen])[:, None]).ravel()
+        members = self.log_weights.reshape(g, s)
+        shape_log = np.array([_log_sum_exp(members[:, k]) for k in range(s)])
+        for k in range(s):
+            # A permutation pairs the drawn members with the drawn poses independently of
+            # the order the scheme returns them in (systematic resampling's is sorted).
+            donors = self.rng.permutation(self._resample(
+                np.exp(members[:, k] - shape_log[k]), g - injected, self.rng)) * s + k
+            kept.angle[k::s] = self.particles.angle[donors]
+            kept.angular_velocity[k::s] = self.particles.angular_velocity[donors]
+        within = np.tile(shape_log, g - injected)
         self._roughen(kept, covariance, own)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)

@@ -564,6 +564,55 @@ def test_each_shape_is_roughened_with_its_own_angular_spread():
         assert float(np.std(members.angular_velocity)) < 0.02, SHAPES.names[shape]
 
 
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), contrast=st.floats(0.5, 4.0))
+def test_resampling_draws_each_shapes_members_by_their_own_weights(seed, contrast):
+    """Resampling draws the hypotheses' centres of mass by the hypotheses' total weights and
+    each shape's angles and spins by that shape's members' own weights: under systematic
+    resampling a member's angle and spin are copied floor or ceil of G times its share of its
+    shape's weight, whatever the weight of the hypothesis it sat in, and the shape posterior is
+    unchanged. Drawn with their hypotheses, a shape's good members died whenever the other
+    shapes' members beside them weighed little (a rounded triangle was named 3 s after its
+    serve in 2 of 28 serves). Random member weights, far below the table (nothing to see or
+    touch), no roughening and one resampling (no tempered steps): copies are exact."""
+    g, s = 300, len(SHAPES)
+    rng = np.random.default_rng(seed)
+    deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
+    config = EstimatorConfig(particle_count=g * s, initial_injection=0.0, roughening=0.0,
+                             process_noise_stddev=0.0, tempering_stages=1)
+    pf = ParticleFilter(config, deep_drain, Simulator(deep_drain, SHAPES),
+                        np.random.default_rng(seed + 1))
+    pf.initialize(0.0, 0.0)
+    x, y = rng.uniform(2.0, 6.0, g), rng.uniform(-31.0, -29.0, g)
+    pf.particles = BodyState.from_arrays(np.repeat(x, s), np.repeat(y, s),
+                                         rng.uniform(-math.pi, math.pi, g * s), 0.0, 0.0,
+                                         rng.uniform(-1.0, 1.0, g * s),
+                                         np.tile(np.arange(s), g))
+    log_weights = contrast * rng.standard_normal(g * s)
+    pf.log_weights = log_weights - np.logaddexp.reduce(log_weights)
+    moved = pf.particles.copy()
+    Simulator(deep_drain, SHAPES).step_through(moved, still_bat(), 0.0, 0.02, 0.02, None, 0.0)
+    members = np.exp(pf.log_weights).reshape(g, s)
+    poses, shape_posterior = members.sum(axis=1), members.sum(axis=0)
+    assume(1.0 / np.sum(poses ** 2) < config.resample_threshold * g)  # it resamples
+    gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
+    assert pf.update(gone, 0.02, still_bat()).resampled
+    after = pf.particles
+    np.testing.assert_allclose(np.bincount(after.shape, np.exp(pf.log_weights), s),
+                               shape_posterior, rtol=1e-9)
+    source_pose = {float(v): i for i, v in enumerate(moved.position[::s, 0])}
+    pose_copies = np.bincount([source_pose[float(v)] for v in after.position[::s, 0]],
+                              minlength=g)
+    assert np.all(np.abs(pose_copies - g * poses) < 1.0 + 1e-9)
+    for k in range(s):
+        source = {(float(a), float(w)): i for i, (a, w) in enumerate(
+            zip(moved.angle[k::s], moved.angular_velocity[k::s]))}
+        copies = np.bincount([source[(float(a), float(w))] for a, w in zip(
+            after.angle[k::s], after.angular_velocity[k::s])], minlength=g)
+        share = members[:, k] / shape_posterior[k]
+        assert np.all(np.abs(copies - g * share) < 1.0 + 1e-9), SHAPES.names[k]
+
+
 def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
     """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
     set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's
@@ -597,14 +646,16 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
     assert belief.injected == s
     kept = pf.particles.take(np.arange((g - 1) * s))  # the fresh hypothesis comes last
     after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
-    jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
+    # Resampling draws each shape's angles and spins apart from the poses, so they no longer
+    # co-vary with the centre of mass; the jitter adds to that.
+    own, shared = [2, 5], [0, 1, 3, 4]
+    expected = before.copy()
+    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
+    jitter = after - expected - np.diag(np.square(pf.config.roughening_floor))
     # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
     # the angle and spin, which each member draws on its own (so they do not co-vary with the
     # shared centre of mass's jitter).
     h = pf.config.roughening * g ** (-1.0 / 10.0)
-    own, shared = [2, 5], [0, 1, 3, 4]
-    expected = before.copy()
-    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
     whiten = np.linalg.inv(np.linalg.cholesky(before))
     relative = whiten @ jitter @ whiten.T
     target = whiten @ expected @ whiten.T
