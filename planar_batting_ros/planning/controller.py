@@ -32,8 +32,9 @@ What each mode commands
 
 Refused plans, each with a warning and the safe hold instead: an unknown mode; a non-finite
 field the mode uses; a strike angle outside the joint's range or a strike rate above its limit;
-a sinusoid outside the limits; a strike whose time has passed by more than ``stale_after``
-[s] when it arrives (the contact it was planned for is over). A strike due between then and now
+a sinusoid outside the limits or starting more than ``MAX_PHASE_SPAN`` from now; a strike
+whose time has passed by more than ``stale_after`` [s] when it arrives (the contact it was
+planned for is over). A strike due between then and now
 is followed as a strike due now: the nearest reachable state is the current one, so the bat
 brakes.
 
@@ -60,6 +61,10 @@ from planar_batting_ros.planning import strike
 from planar_batting_ros.planning.plan import HOLD, SINUSOID, STRIKE, BatPlan
 
 DEFAULT_PERIOD = 0.005  # [s] the arm's control period (world_sim's physics at 200 Hz)
+# Longest time between a sinusoid's start and now [s]: t - start_time of a start 1.4e14 s off
+# is a multiple of 0.03 s, so the phase stood still or jumped from one period to the next (a
+# jump in rate the fuzzer found); within 1e6 s it resolves to 1e-10 s.
+MAX_PHASE_SPAN = 1e6
 
 
 @dataclass(frozen=True)
@@ -150,6 +155,10 @@ class BatController:
                 f"sinusoid outside the joint's limits (amplitude {amplitude:.3g} rad of "
                 f"{reach:.3g}, peak rate {speed:.3g} of {cfg.velocity_limit:g} rad/s, peak "
                 f"acceleration {push:.3g} of {cfg.acceleration_limit:g} rad/s^2)"))
+        if abs(now - start) > MAX_PHASE_SPAN:
+            return self._refuse(now, theta, rate, (
+                f"sinusoid starting {start:.6g} s, more than {MAX_PHASE_SPAN:g} s from now "
+                f"({now:.6g} s)"))
         if end <= now:
             return self._hold(now, theta, rate), None  # already over: hold
         wave = _Sinusoid(amplitude, frequency, start, end, None)

@@ -181,6 +181,18 @@ def test_preview_is_what_the_commands_will_be():
     assert all(_within_limits(s) for s in zip(angles, rates))
 
 
+def test_a_sinusoid_started_too_long_ago_to_resolve_its_phase_is_refused():
+    # Found by the fuzzer: t - start_time of a start 1.4e14 s off moves in steps of 0.03 s,
+    # and the rate setpoint jumped by more than the acceleration limit allows in one period.
+    controller = BatController(CONFIG)
+    plan = BatPlan(mode=SINUSOID, amplitude=-math.pi / 6, frequency=1.5, start_time=1.35e14,
+                   end_time=6.0)
+    assert "from now" in controller.set_plan(plan, 5.0, 0.0, 0.0)
+    plan = BatPlan(mode=SINUSOID, amplitude=math.pi / 6, frequency=1.5, start_time=1.7e9,
+                   end_time=math.inf)
+    assert controller.set_plan(plan, 1.7e9 + 3.0, 0.0, 0.0) is None  # a wall clock's times
+
+
 def test_a_time_so_far_off_that_the_plan_overflows_holds():
     # Found by the fuzzer: sin(omega (t - start)) of an overflowing phase raised.
     controller = BatController(CONFIG)
