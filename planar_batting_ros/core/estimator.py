@@ -462,10 +462,8 @@ class ParticleFilter:
         members = self.log_weights.reshape(g, s)
         shape_log = np.array([_log_sum_exp(members[:, k]) for k in range(s)])
         for k in range(s):
-            # A permutation pairs the drawn members with the drawn poses independently of
-            # the order the scheme returns them in (systematic resampling's is sorted).
-            donors = self.rng.permutation(self._resample(
-                np.exp(members[:, k] - shape_log[k]), g - injected, self.rng)) * s + k
+            drawn = self._resample(np.exp(members[:, k] - shape_log[k]), g - injected, self.rng)
+            donors = _pair_members(chosen, drawn, g, self.rng) * s + k
             kept.angle[k::s] = self.particles.angle[donors]
             kept.angular_velocity[k::s] = self.particles.angular_velocity[donors]
         within = np.tile(shape_log, g - injected)
@@ -658,6 +656,30 @@ class CrossingTrack:
         noise = math.sqrt(float(np.sum(residual ** 2)) / (2 * dof))
         stddev = noise / math.sqrt(float(np.sum((t - t.mean()) ** 2)))
         return coefficients[1], max(stddev, TRACK_VELOCITY_FLOOR)
+
+
+def _pair_members(poses: np.ndarray, members: np.ndarray, count: int,
+                  rng: np.random.Generator) -> np.ndarray:
+    """For each drawn pose ``poses[j]`` (hypothesis indices in ``[0, count)``), the hypothesis
+    whose member it takes, from the drawn ``members`` (as many, the same range): as many
+    copies of a hypothesis as both draws allow keep their own member, and the members left
+    over go to the poses left over at random. This coupling of the two draws keeps the most
+    of each member with the pose it was weighed on (a wide set, one camera of noise 0.1,
+    needs them together), and moves the rest."""
+    import os
+    if os.environ.get("PB_INDEP"):
+        return rng.permutation(members)
+    pose_copies = np.bincount(poses, minlength=count)
+    own = np.minimum(pose_copies, np.bincount(members, minlength=count))
+    order = np.argsort(poses, kind="stable")
+    starts = np.cumsum(pose_copies) - pose_copies
+    rank = np.empty(len(poses), dtype=np.int64)
+    rank[order] = np.arange(len(poses)) - starts[poses[order]]
+    keeps = rank < own[poses]
+    donors = poses.copy()
+    left = np.repeat(np.arange(count), np.bincount(members, minlength=count) - own)
+    donors[~keeps] = rng.permutation(left)
+    return donors
 
 
 def _centre(reading: CameraReading) -> float:

@@ -570,8 +570,9 @@ def test_resampling_draws_each_shapes_members_by_their_own_weights(seed, contras
     """Resampling draws the hypotheses' centres of mass by the hypotheses' total weights and
     each shape's angles and spins by that shape's members' own weights: under systematic
     resampling a member's angle and spin are copied floor or ceil of G times its share of its
-    shape's weight, whatever the weight of the hypothesis it sat in, and the shape posterior is
-    unchanged. Drawn with their hypotheses, a shape's good members died whenever the other
+    shape's weight, whatever the weight of the hypothesis it sat in, as many of the copies
+    stay with their own pose as the two draws allow, and the shape posterior is unchanged.
+    Drawn with their hypotheses, a shape's good members died whenever the other
     shapes' members beside them weighed little (a rounded triangle was named 3 s after its
     serve in 2 of 28 serves). Random member weights, far below the table (nothing to see or
     touch), no roughening and one resampling (no tempered steps): copies are exact."""
@@ -611,6 +612,12 @@ def test_resampling_draws_each_shapes_members_by_their_own_weights(seed, contras
             after.angle[k::s], after.angular_velocity[k::s])], minlength=g)
         share = members[:, k] / shape_posterior[k]
         assert np.all(np.abs(copies - g * share) < 1.0 + 1e-9), SHAPES.names[k]
+        # As many copies of a hypothesis as both draws allow keep their own member.
+        own = [source_pose[float(v)] for v, a, w in zip(
+            after.position[k::s, 0], after.angle[k::s], after.angular_velocity[k::s])
+            if source[(float(a), float(w))] == source_pose[float(v)]]
+        np.testing.assert_array_equal(np.bincount(own, minlength=g),
+                                      np.minimum(pose_copies, copies), SHAPES.names[k])
 
 
 def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
@@ -646,16 +653,14 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
     assert belief.injected == s
     kept = pf.particles.take(np.arange((g - 1) * s))  # the fresh hypothesis comes last
     after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
-    # Resampling draws each shape's angles and spins apart from the poses, so they no longer
-    # co-vary with the centre of mass; the jitter adds to that.
-    own, shared = [2, 5], [0, 1, 3, 4]
-    expected = before.copy()
-    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
-    jitter = after - expected - np.diag(np.square(pf.config.roughening_floor))
+    jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
     # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
     # the angle and spin, which each member draws on its own (so they do not co-vary with the
     # shared centre of mass's jitter).
     h = pf.config.roughening * g ** (-1.0 / 10.0)
+    own, shared = [2, 5], [0, 1, 3, 4]
+    expected = before.copy()
+    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
     whiten = np.linalg.inv(np.linalg.cholesky(before))
     relative = whiten @ jitter @ whiten.T
     target = whiten @ expected @ whiten.T
