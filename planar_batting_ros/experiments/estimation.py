@@ -56,6 +56,7 @@ from planar_batting_ros.experiments.information import (
     largest_disk_mass,
     position_posteriors_knowing_the_rest,
     shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_spin,
     shape_posterior_knowing_the_start,
 )
 from planar_batting_ros.experiments.lockstep import Run, run_lockstep
@@ -157,6 +158,13 @@ class ServeRecord:
     # and the Van Trees bound's sqrt(trace) [m]
     impact_errors: list = field(default_factory=list)
     impact_bounds: list = field(default_factory=list)
+    # The observer knowing the serve's angle and spin but not where the object is (run as
+    # the one knowing the serve's state): until it identifies the shape in the impact-free
+    # flight (at most SILHOUETTE_WINDOW; inf: not then), its top posterior SHAPE_WINDOW after
+    # the serve, and the fewest effective importance draws of its shapes in that flight
+    spin_known_shape_time: float = math.nan
+    spin_known_window_top: float = math.nan
+    spin_known_effective: float = math.nan
     entropy_slope: float = math.nan  # [nat/s] least-squares slope in impact-free flight
     entropy_jumps: list = field(default_factory=list)  # per impact: max rise within 0.5 s
 
@@ -214,7 +222,10 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
             score, seen["start_known_score"],
             _at(elapsed, mean_error, FOUND_WINDOW), _at(elapsed, best_error, FOUND_WINDOW),
             position_known.get((index, FOUND_WINDOW), math.nan),
-            position_known.get((index, FLIGHT), ()), math.nan, math.nan, math.nan)
+            position_known.get((index, FLIGHT), ()), math.nan, math.nan, math.nan,
+            spin_known_shape_time=seen["spin_known_time"],
+            spin_known_window_top=seen["spin_known_window_top"],
+            spin_known_effective=seen["spin_known_effective"])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             record.flight_mean_error = _at(elapsed, mean_error, FLIGHT)
             record.flight_best_error = _at(elapsed, best_error, FLIGHT)
@@ -297,11 +308,21 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
         world, shapes, np.array([f.truth for f in frames])[window],
         [r for r, w in zip(readings, window) if w])
     reach = elapsed <= OBSERVER_HORIZON + 1e-9
+    times, reached = np.array([f.time for f in frames])[reach], [
+        r for r, w in zip(readings, reach) if w]
+    spin_rng = rng.spawn(1)[0]  # the observer knowing the start keeps its own draws
     posterior = shape_posterior_knowing_the_start(
-        Simulator(world, shapes), world, frames[0].truth, frames[0].time,
-        np.array([f.time for f in frames])[reach], [r for r, w in zip(readings, reach) if w],
+        Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
         run.bat_history, rng, samples=samples)
+    spin_known, effective = shape_posterior_knowing_the_spin(
+        Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
+        run.bat_history, int(np.count_nonzero(window & reach)), spin_rng, samples=samples)
+    flying = elapsed[reach] <= min(first_impact, SILHOUETTE_WINDOW)
     seen = {"pose_known_time": _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED),
+            "spin_known_time": _first(elapsed[reach][flying],
+                                      spin_known[flying, shape] >= IDENTIFIED),
+            "spin_known_window_top": _at(elapsed[reach], spin_known.max(axis=1), SHAPE_WINDOW),
+            "spin_known_effective": float(effective.min()),
             "start_known_time": math.nan, "start_known_claim": None,
             "start_known_score": math.nan,
             "window_top": _at(elapsed[reach], posterior.max(axis=1), SHAPE_WINDOW),
@@ -498,6 +519,8 @@ def _trial_star(arguments):
 # a count; a target "" is a row kept for context.
 ROWS = (
     ("identified", "shape: p(true shape) >= 0.9, 3 s after the serve", "%", ">= 90 %"),
+    ("identified_start_known", "... for an observer who also knows where the object is",
+     "%", ""),
     ("worst_score", "shape: mean log score on the true shape, at its worst time 1-4 s after "
      "the serve (0 = the prior)", "bits", "> 0"),
     ("worst_score_time", "... that worst time, after the serve", "s", ""),
@@ -549,6 +572,7 @@ def summary(records: list[ServeRecord]) -> dict:
     return {
         "identified": _fraction([r.window_shape_probability >= IDENTIFIED for r in records
                                  if not math.isnan(r.window_shape_probability)]),
+        "identified_start_known": None,
         "worst_score": scores[worst] if worst is not None else math.nan,
         "worst_score_time": SCORE_TIMES[worst] if worst is not None else math.nan,
         "claims_right": _fraction(right),
@@ -594,8 +618,12 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
     at_worst = (scores[SCORE_TIMES.index(worst_score_time)]
                 if worst_score_time in SCORE_TIMES else math.nan)
     return {
-        "identified": ("at most", _mean([r.start_known_window_top for r in records
-                                         if not math.isnan(r.start_known_window_top)])),
+        "identified": ("at most, knowing the serve's angle and spin", _mean(
+            [r.spin_known_window_top for r in records
+             if not math.isnan(r.spin_known_window_top)])),
+        "identified_start_known": ("at most", _mean(
+            [r.start_known_window_top for r in records
+             if not math.isnan(r.start_known_window_top)])),
         "worst_score": ("at most, at that time (first column)", at_worst),
         "claims_right": ("calibrated", IDENTIFIED),
         "coverage": ("calibrated", COVERAGE),
@@ -617,8 +645,8 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
         "first_claim_right": ("the same observer", _fraction(
             [r.start_known_claim_right for r in bounced
              if r.start_known_claim_right is not None])),
-        "flight_identified": ("observer knowing the pose", _fraction(
-            [math.isfinite(r.pose_known_shape_time) for r in records])),
+        "flight_identified": ("observer knowing the angle and spin", _fraction(
+            [math.isfinite(r.spin_known_shape_time) for r in records])),
     }
 
 
@@ -796,6 +824,12 @@ def main(argv=None) -> int:
             verdict = "negligible" if edge <= EDGE_WEIGHT else "NOT negligible: widen the box"
             print(f"note: largest observer posterior weight on its grid's edge: {edge:.1e} "
                   f"({verdict})", file=sys.stderr)
+        effective = [r.spin_known_effective for r in records[0]]
+        if effective:
+            print(f"note: the observer knowing the angle and spin keeps at least "
+                  f"{min(effective):.0f} effective samples of {args.shape_samples} per shape "
+                  f"(median over serves of its fewest: {np.median(effective):.0f})",
+                  file=sys.stderr)
         columns = {count: summary(serves) for count, serves in zip(args.particles, records)}
         first = args.particles[0]
         cameras = ", ".join(f"{c.name} (noise {c.noise_stddev:g})" for c in world.cameras)

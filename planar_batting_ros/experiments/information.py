@@ -66,6 +66,14 @@ JACOBIAN_STEP = 1e-6
 # The shape observer knowing the start resamples a shape's samples when their effective number
 # falls below this fraction of them.
 OBSERVER_RESAMPLE = 0.5
+# The shape observer knowing the angle and spin: Gauss-Newton rounds of each shape's fit of the
+# flight, and the spread of its importance draws per unit of the fit's standard errors.
+SPIN_KNOWN_ROUNDS = 6
+SPIN_KNOWN_INFLATION = 1.5
+# Its draws are redone about the weighted samples, at most SPIN_KNOWN_PASSES times in all,
+# while their effective number is below SPIN_KNOWN_ENOUGH of them.
+SPIN_KNOWN_PASSES = 3
+SPIN_KNOWN_ENOUGH = 0.25
 
 
 def _flight_endpoints(simulator: Simulator, cameras: Sequence[CameraConfig],
@@ -183,21 +191,41 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
     ``start`` (7,) at ``start_time`` and the bat's motion ``bat``, and starts from a uniform
     prior.
 
-    Each shape is followed by ``samples`` copies of ``start`` simulated in steps of ``step``
-    (the world's physics period) with the world's impact noise, weighed by every camera's
-    likelihood of each frame's readings (``readings[f]``, one per camera). A shape's evidence
-    is the product over frames of its samples' weighted mean likelihood (the standard
-    unbiased estimate of a particle filter's marginal likelihood); its samples are resampled
-    among themselves (systematic) when their effective number falls below OBSERVER_RESAMPLE
-    of them, so that after a bounce the samples the readings favour carry the evidence on (in
-    flight they are all alike, and the evidence is exact).
+    Each shape is followed by ``samples`` copies of ``start`` (:func:`_follow_shapes`).
     """
     count = len(simulator.shapes)
     rows = np.repeat(np.asarray(start, dtype=float)[None, :], count * samples, axis=0)
     rows[:, 6] = np.repeat(np.arange(count), samples)
-    bodies = BodyState.from_matrix(rows)
-    log_weights = np.full((count, samples), -math.log(samples))  # normalised per shape
-    log_evidence = np.zeros(count)
+    return _follow_shapes(simulator, world, BodyState.from_matrix(rows),
+                          np.full((count, samples), -math.log(samples)), start_time,
+                          frame_times, readings, bat, rng, step, floor)
+
+
+def _follow_shapes(simulator: Simulator, world: WorldConfig, bodies: BodyState,
+                   log_weights: np.ndarray, start_time: float, frame_times: np.ndarray,
+                   readings: Sequence, bat: JointTrack, rng: np.random.Generator, step: float,
+                   floor: float, resample_from: int = 0) -> np.ndarray:
+    """(F, S) shape posterior after each frame from a uniform prior, each shape's evidence
+    estimated by a particle filter of its own: ``bodies`` (S * M, shape-major, M samples a
+    shape at ``start_time``) with ``log_weights`` (S, M), their prior over the unknowns as
+    importance weights (their exponentials sum to the prior's mass each draw stands for).
+
+    The samples are simulated in steps of ``step`` (the world's physics period) with the
+    world's impact noise and weighed by every camera's likelihood of each frame's readings
+    (``readings[f]``, one per camera). A shape's evidence is the product over frames of its
+    samples' weighted mean likelihood (the standard unbiased estimate of a particle filter's
+    marginal likelihood); its samples are resampled among themselves (systematic) when their
+    effective number falls below OBSERVER_RESAMPLE of them, from frame ``resample_from`` on, so
+    that after a bounce the samples the readings favour carry the evidence on (in flight from
+    one known start they are all alike, and the evidence is exact). Draws spread over a
+    flight's unknowns are not resampled in that flight: copies of a draw fly alike, and the
+    frames after it would weigh fewer distinct draws (the evidence ratio of two shapes was
+    0.6 nats off that way, on 2,048 draws, where the draws kept whole are within 0.07).
+    """
+    count, samples = log_weights.shape
+    top = log_weights.max(axis=1, keepdims=True)
+    log_evidence = top[:, 0] + np.log(np.exp(log_weights - top).sum(axis=1))
+    log_weights = log_weights - log_evidence[:, None]  # normalised per shape
     posteriors = np.empty((len(frame_times), count))
     time = start_time
     for k, (frame_time, frame) in enumerate(zip(frame_times, readings)):
@@ -210,6 +238,8 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
         log_evidence += increment
         log_weights = joint - increment[:, None]
         posteriors[k] = normalized_weights(log_evidence)
+        if k < resample_from:
+            continue
         weights = np.exp(log_weights)
         effective = 1.0 / np.sum(weights ** 2, axis=1)
         for shape in np.flatnonzero(effective < OBSERVER_RESAMPLE * samples):
@@ -217,6 +247,150 @@ def shape_posterior_knowing_the_start(simulator: Simulator, world: WorldConfig,
             bodies.put(np.arange(shape * samples, (shape + 1) * samples), bodies.take(chosen))
             log_weights[shape] = -math.log(samples)
     return posteriors
+
+
+def shape_posterior_knowing_the_spin(simulator: Simulator, world: WorldConfig,
+                                     start: np.ndarray, start_time: float,
+                                     frame_times: np.ndarray, readings: Sequence,
+                                     bat: JointTrack, flight_frames: int,
+                                     rng: np.random.Generator, samples: int = 256,
+                                     step: float = 0.005,
+                                     floor: float = camera_model.DEFAULT_FLOOR
+                                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(F, S) posterior over the S shapes after each frame, for an observer who knows the
+    object's angle and spin ``start[2], start[5]`` at ``start_time`` and the bat's motion,
+    but neither where the centre of mass is nor how fast it moves, nor the shape nor the
+    impact noise, and starts from a uniform prior on the shape; and (S,) the effective number
+    of each shape's first draws over the first ``flight_frames`` frames (impact-free flight).
+
+    It knows less than the observer knowing the serve's state: a near-round outline (the
+    rounded triangle, the egg) seen at one angle by two cameras looks like a disk whose centre
+    of mass is moved, since each camera sees only where the silhouette's middle is and how
+    wide it is, and the two middles are matched by a shift in the plane; only the turning of
+    the outline and the widths' percent tell them apart. An observer who knows the centre of
+    mass sees the shift itself.
+
+    Each shape's evidence integrates the frames' likelihood over the flight's four unknowns
+    (x0, y0, vx0, vy0) under the serve's flat prior (flat over the posterior's millimetres):
+    ``samples`` importance draws per shape from a Gaussian about that shape's least-squares fit
+    of the flight's on-screen endpoints (SPIN_KNOWN_ROUNDS Gauss-Newton rounds from the truth),
+    its covariance the fit's times SPIN_KNOWN_INFLATION squared, redrawn about the weighted
+    draws' own moments while too few of them carry the flight's weight; the draws are then
+    followed through the bounces by :func:`_follow_shapes`. Exact as the samples grow, where
+    the draws cover the posterior; the effective numbers say how well they do.
+    """
+    shapes = simulator.shapes
+    count = len(shapes)
+    times = np.asarray(frame_times, dtype=float) - float(start_time)
+    flight = times[:flight_frames], readings[:flight_frames]
+    measured = _endpoints_read(world.cameras, flight[1])
+    serve = world.serve
+    prior_scale = np.array([np.ptp(serve.x_range), np.ptp(serve.y_range), serve.speed_range,
+                            serve.speed_range]) / 2.0
+    effective = np.empty(count)
+    drawn_rows, log_weights = [], []
+    for shape in range(count):
+        centre, covariance = _fit_flight(simulator, world.cameras, measured, start, shape,
+                                         flight[0], prior_scale)
+        for _ in range(SPIN_KNOWN_PASSES):
+            drawn, log_prior = _draws(centre, covariance, samples, rng)
+            weights = normalized_weights(log_prior + _flight_log_likelihood(
+                simulator, world.cameras, start, shape, drawn, *flight, floor))
+            effective[shape] = 1.0 / float(np.sum(weights ** 2))
+            if effective[shape] >= SPIN_KNOWN_ENOUGH * samples:
+                break
+            # A fit whose basin misses the posterior (a shape the readings rule out bends
+            # the likelihood): the next draws about the weighted draws' own moments.
+            centre = weights @ drawn
+            covariance = np.cov(drawn.T, aweights=weights) + 1e-12 * np.eye(4)
+        drawn_rows.append(drawn)
+        log_weights.append(log_prior)
+    drawn = np.concatenate(drawn_rows)
+    bodies = BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2],
+                                   drawn[:, 3], start[5], np.repeat(np.arange(count), samples))
+    posteriors = _follow_shapes(simulator, world, bodies, np.array(log_weights), start_time,
+                                frame_times, readings, bat, rng, step, floor,
+                                resample_from=flight_frames)
+    return posteriors, effective
+
+
+def _endpoints_read(cameras: Sequence[CameraConfig], readings: Sequence) -> list:
+    """Per camera: the frames' endpoints as values (2F,) (u_min then u_max), which of them are
+    on the screen, and the camera's noise."""
+    measured = []
+    for index, camera in enumerate(cameras):
+        frames = [frame[index] for frame in readings]
+        values = np.concatenate([
+            [float(r.u_min) if r is not None and r.visible else math.nan for r in frames],
+            [float(r.u_max) if r is not None and r.visible else math.nan for r in frames]])
+        w = camera.screen_half_width
+        on_screen = np.isfinite(values) & (np.abs(np.nan_to_num(values, nan=w)) < w)
+        measured.append((values, on_screen, camera.noise_stddev))
+    return measured
+
+
+def _draws(centre: np.ndarray, covariance: np.ndarray, samples: int,
+           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``samples`` draws about ``centre`` with ``covariance`` times SPIN_KNOWN_INFLATION
+    squared, and their log importance weights under a flat prior, ``-log q - log samples``
+    (up to a constant alike for every shape)."""
+    factor = SPIN_KNOWN_INFLATION * np.linalg.cholesky(covariance)
+    normal = rng.standard_normal((samples, len(centre)))
+    log_prior = (0.5 * np.sum(normal ** 2, axis=1) + float(np.sum(np.log(np.diag(factor))))
+                 - math.log(samples))
+    return centre + normal @ factor.T, log_prior
+
+
+def _flight_log_likelihood(simulator: Simulator, cameras: Sequence[CameraConfig], start,
+                           shape: int, drawn: np.ndarray, times, readings, floor: float
+                           ) -> np.ndarray:
+    """(M,) log-likelihood of the frames ``readings`` at ``times`` for the flights from the
+    ``drawn`` (x0, y0, vx0, vy0), with ``start``'s angle and spin."""
+    bodies = BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2],
+                                   drawn[:, 3], start[5], shape)
+    total = np.zeros(len(drawn))
+    for elapsed, frame in zip(times, readings):
+        moved = bodies.copy()
+        simulator.fly(moved, elapsed)
+        total += _frame_log_likelihood(simulator.shapes, moved, cameras, frame, floor)
+    return total
+
+
+def _fit_flight(simulator: Simulator, cameras: Sequence[CameraConfig], measured: list,
+                start: np.ndarray, shape: int, times: np.ndarray, prior_scale: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Least squares of one shape's flight (angle and spin those of ``start``) to the
+    on-screen endpoints ``measured`` (per camera: values (2F,), on-screen mask, noise): the
+    fitted (x0, y0, vx0, vy0) and their covariance, the inverse of the Gauss-Newton
+    information plus ``prior_scale``'s (4,) (the serve's spread, so that a flight of a frame
+    or two still gives a proposal)."""
+    centre = np.array([start[0], start[1], start[3], start[4]], dtype=float)
+
+    def residuals_and_jacobian(c):
+        params = np.array([c[0], c[1], c[2], c[3], start[2], start[5]])
+        predicted = _flight_endpoints(simulator, cameras, params, shape, times)
+        columns = []
+        for j in range(4):
+            delta = np.zeros(6)
+            delta[j] = JACOBIAN_STEP
+            ahead = _flight_endpoints(simulator, cameras, params + delta, shape, times)
+            behind = _flight_endpoints(simulator, cameras, params - delta, shape, times)
+            columns.append(np.concatenate([(a[0] - b[0]) / (2 * JACOBIAN_STEP) / noise
+                                           for a, b, (_, _, noise)
+                                           in zip(ahead, behind, measured)]))
+        residual = np.concatenate([(values - p[0]) / noise
+                                   for p, (values, _, noise) in zip(predicted, measured)])
+        used = np.concatenate([p[1] & on_screen
+                               for p, (_, on_screen, _) in zip(predicted, measured)])
+        jacobian = np.column_stack(columns)
+        used &= np.isfinite(residual) & np.isfinite(jacobian).all(axis=1)
+        return residual[used], jacobian[used]
+
+    for _ in range(SPIN_KNOWN_ROUNDS):
+        residual, jacobian = residuals_and_jacobian(centre)
+        centre = centre + np.linalg.lstsq(jacobian, residual, rcond=None)[0]
+    _, jacobian = residuals_and_jacobian(centre)
+    return centre, np.linalg.inv(jacobian.T @ jacobian + np.diag(prior_scale ** -2.0))
 
 
 def grid_about(center: Sequence[float], half_width: float, spacing: float,

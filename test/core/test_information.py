@@ -12,11 +12,15 @@ from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.experiments.information import (
+    _endpoints_read,
+    _fit_flight,
+    _frame_log_likelihood,
     flight_position_bound,
     grid_about,
     largest_disk_mass,
     position_posteriors_knowing_the_rest,
     shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_spin,
     shape_posterior_knowing_the_start,
 )
 
@@ -77,11 +81,11 @@ def test_after_an_impact_the_bound_lies_between_the_cameras_and_the_impact_noise
     assert np.isclose(np.trace(blind), 2 * alone, rtol=1e-3)
 
 
-def _flight_readings(world, shape: int, frames: int, seed: int):
+def _flight_readings(world, shape: int, frames: int, seed: int, angle=0.3, spin=0.8):
     """Noisy readings (one list per frame, one reading per camera) of a spinning body's
     flight, and its true rows."""
     times = np.arange(frames) / world.cameras[0].rate
-    track = BodyState.from_arrays(4.0, 5.0, 0.3, 0.2, 0.1, 0.8, np.full(frames, shape))
+    track = BodyState.from_arrays(4.0, 5.0, angle, 0.2, 0.1, spin, np.full(frames, shape))
     Simulator(world, SHAPES).fly(track, times)
     rng = np.random.default_rng(seed)
     images = [camera_model.project(SHAPES, track, camera) for camera in world.cameras]
@@ -112,6 +116,73 @@ def test_a_camera_whose_reading_did_not_come_adds_nothing():
     missing = shape_posterior_knowing_the_pose(WORLD, SHAPES, truths,
                                                [[r[0], None] for r in readings])
     assert np.allclose(side_only, missing)
+
+
+TRIANGLE, DISK = SHAPES.names.index("rounded_triangle"), SHAPES.names.index("disk")
+
+
+def _still_bat():
+    bat = JointTrack()
+    bat.add(0.0, 0.0, 0.0)
+    bat.add(10.0, 0.0, 0.0)
+    return bat
+
+
+def test_knowing_the_angle_and_spin_but_not_where_a_still_triangle_passes_for_round_ones():
+    """Two cameras see each silhouette's middle and width; a near-round outline that does not
+    turn matches a disk (or an egg) whose centre of mass is moved, so the observer who must
+    infer the centre of mass cannot name a still rounded triangle in a second of flight,
+    while the one who knows the pose can (its 0.04 m offset from the centre of mass)."""
+    frames = 50
+    for angle in (0.0, 1.0):
+        truths, readings = _flight_readings(WORLD, TRIANGLE, frames, seed=1, angle=angle,
+                                            spin=0.0)
+        times = np.arange(frames) / WORLD.cameras[0].rate
+        knowing_pose = shape_posterior_knowing_the_pose(WORLD, SHAPES, truths, readings)
+        knowing_spin, effective = shape_posterior_knowing_the_spin(
+            Simulator(WORLD, SHAPES), WORLD, truths[0], 0.0, times, readings, _still_bat(),
+            frames, np.random.default_rng(2), samples=256)
+        assert np.allclose(knowing_spin.sum(axis=1), 1.0)
+        assert knowing_pose[-1, TRIANGLE] > 0.99, knowing_pose[-1]
+        assert knowing_spin[-1, TRIANGLE] < 0.8, knowing_spin[-1]
+        assert knowing_spin[-1, DISK] > 0.1, knowing_spin[-1]
+        assert effective.min() > 0.25 * 256
+
+
+def test_knowing_the_angle_and_spin_a_shape_s_evidence_is_the_integral_over_the_flight():
+    """The observer's evidence ratio of two shapes matches a quadrature of the frames'
+    likelihood over the flight's four unknowns (a grid of 11^4 points over five standard
+    errors of each shape's fit, the prior flat), within the importance draws' noise."""
+    frames = 40
+    truths, readings = _flight_readings(WORLD, TRIANGLE, frames, seed=5, spin=0.6)
+    times = np.arange(frames) / WORLD.cameras[0].rate
+    simulator = Simulator(WORLD, SHAPES)
+    posterior, _ = shape_posterior_knowing_the_spin(
+        simulator, WORLD, truths[0], 0.0, times, readings, _still_bat(), frames,
+        np.random.default_rng(3), samples=2048)
+    measured = _endpoints_read(WORLD.cameras, readings)
+    axis = np.linspace(-5.0, 5.0, 11)
+    grid = np.stack(np.meshgrid(axis, axis, axis, axis, indexing="ij"), -1).reshape(-1, 4)
+    log_evidence = {}
+    for shape in (TRIANGLE, DISK, SHAPES.names.index("egg")):
+        centre, covariance = _fit_flight(simulator, WORLD.cameras, measured, truths[0], shape,
+                                         times, np.full(4, 1e3))
+        factor = np.linalg.cholesky(covariance)
+        points = centre + grid @ factor.T
+        bodies = BodyState.from_arrays(points[:, 0], points[:, 1], truths[0, 2], points[:, 2],
+                                       points[:, 3], truths[0, 5], shape)
+        total = np.zeros(len(points))
+        for elapsed, frame in zip(times, readings):
+            moved = bodies.copy()
+            simulator.fly(moved, elapsed)
+            total += _frame_log_likelihood(SHAPES, moved, WORLD.cameras, frame, 1e-3)
+        top = total.max()
+        log_evidence[shape] = (top + np.log(np.exp(total - top).sum())
+                               + np.log(np.diag(factor)).sum())
+    for shape in (DISK, SHAPES.names.index("egg")):
+        observed = np.log(posterior[-1, TRIANGLE] / posterior[-1, shape])
+        expected = log_evidence[TRIANGLE] - log_evidence[shape]
+        assert abs(observed - expected) < 0.3, (SHAPES.names[shape], observed, expected)
 
 
 def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev=None):
