@@ -166,13 +166,17 @@ def shape_posterior(particles, w):
 @given(seed=st.integers(0, 2**32 - 1))
 def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
     """Progressive correction applies a frame too sharp for the set in steps, resampling
-    between them. Without roughening a step only copies pose hypotheses by their weights (each
-    with its members' weights within it), so the posterior is still prior x likelihood up to
-    the resampling's noise: the shape evidence that earlier frames left in the prior survives
-    the steps. The prior here favours a few shapes (Dirichlet weights within each hypothesis)
-    and spreads its poses a few readings' resolution about the object, so that the frame leaves
-    fewer than ``resample_threshold * G`` effective hypotheses; the likelihood alone would give
-    another shape posterior."""
+    between them: the shape evidence that earlier frames left in the prior survives the steps.
+    The prior here favours a few shapes (Dirichlet weights within each hypothesis) and spreads
+    its poses a few readings' resolution about the object, so that the frame leaves fewer than
+    ``resample_threshold * G`` effective hypotheses; the likelihood alone would give another
+    shape posterior. Without roughening a step copies poses by their weights and each shape's
+    members by theirs, which preserves the shape posterior exactly but sets every member's
+    weight to it: a member's angle then meets other poses, and the later steps weigh those
+    pairs, not the prior's. So the posterior is prior x likelihood only approximately: over 285
+    seeds the filter's shape posterior was within a third of the distance between prior x
+    likelihood and the likelihood alone (total variation, at most 0.06), a filter that drops
+    the prior at 0.98 of it or more."""
     rng = np.random.default_rng(seed)
     g, s = 1000, len(SHAPES)
     pf = make_filter(particle_count=g * s, seed=seed, roughening=0.0, process_noise_stddev=0.0,
@@ -202,7 +206,7 @@ def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
     assume(0.5 * np.abs(forgetful - exact).sum() > 0.15)  # a prior that matters
     belief = pf.update(readings, stamp, track)
     error = 0.5 * np.abs(belief.shape_probability - exact).sum()  # total variation
-    assert error < 0.05, (
+    assert error < 0.5 * (0.5 * np.abs(forgetful - exact).sum()), (
         f"shape posterior {belief.shape_probability.round(3)}, prior x likelihood gives "
         f"{exact.round(3)}, the likelihood alone {forgetful.round(3)}")
 
