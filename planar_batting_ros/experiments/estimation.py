@@ -11,12 +11,14 @@ issue's, each printed next to its target and the bound it is held against (what 
 estimator could reach, :mod:`.information`):
 
 - shape: the posterior on the true shape 3 s after the serve (>= 0.9 counts as identified),
-  against the top posterior of an observer who knows the serve's state (a posterior >= 0.9
+  against the top posterior of an observer who knows the serve's angle and spin but not where
+  the object is, and beside it of one who knows the serve's whole state (a posterior >= 0.9
   names its most probable shape, and no estimator's most probable shape is right more often
-  than that observer's top posterior says, on average); the mean log score on the true shape
-  at every 0.1 s from 1 to 4 s after the serve, its worst time against the same observer's
-  score then (the log score is proper: in expectation no posterior scores above the one that
-  knows more);
+  than an observer who knows more says with its top posterior, on average; the first knows
+  less than the second, so it bounds tighter); the mean log score on the true shape
+  at every 0.1 s from 1 to 4 s after the serve, its worst time against the score of the one
+  who knows the serve's state then (the log score is proper: in expectation no posterior
+  scores above the one that knows more);
 - calibration: of all the filter's posteriors >= 0.9 on any shape (every frame), how many are
   on the true shape; how often the 90 % ellipse of the position covariance about the weighted
   mean holds the true position;
@@ -95,7 +97,8 @@ OBSERVER_SPACING = 0.2  # [m per screen unit]
 OBSERVER_POINTS = 250_000
 LOCAL_HALF_WIDTH = 0.1  # [m]
 EDGE_WEIGHT = 1e-6
-# Monte Carlo samples per shape of the observer knowing the serve's state (--shape-samples).
+# Monte Carlo samples per shape of the observers knowing the serve's state and knowing its
+# angle and spin (--shape-samples).
 # In flight its samples are all alike and its posterior exact; after a bounce seen by cameras
 # of noise 0.01 the readings pin the impact noise far inside its spread, and the evidence is
 # carried by the few samples nearest the truth: on seed 0's first serve (a disk), 3 s after its
@@ -754,8 +757,9 @@ def parse_args(argv):
                         help="leave out the observer who knows all but the position (seconds "
                              "a serve; its bounds print n/a)")
     parser.add_argument("--shape-samples", type=int, default=SHAPE_OBSERVER_SAMPLES,
-                        help="Monte Carlo samples per shape of the shape observer knowing the "
-                             f"serve's state (default {SHAPE_OBSERVER_SAMPLES})")
+                        help="Monte Carlo samples per shape of the shape observers knowing "
+                             "the serve's state and its angle and spin (default "
+                             f"{SHAPE_OBSERVER_SAMPLES})")
     parser.add_argument("--jobs", type=int, default=1,
                         help="worker processes, one trial each at a time (default 1)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -22,6 +22,7 @@ from planar_batting_ros.core.estimator import (
     SILHOUETTE_OFFSET,
     EstimatorConfig,
     ParticleFilter,
+    _pair_members,
     gaussian_entropy,
     on_ray,
 )
@@ -622,6 +623,24 @@ def test_resampling_draws_each_shapes_members_by_their_own_weights(seed, contras
             if source[(float(a), float(w))] == source_pose[float(v)]]
         np.testing.assert_array_equal(np.bincount(own, minlength=g),
                                       np.minimum(pose_copies, copies), SHAPES.names[k])
+
+
+@settings(max_examples=50, deadline=None)
+@given(draws=st.integers(1, 12).flatmap(lambda g: st.tuples(
+    st.just(g), st.integers(1, 40).flatmap(lambda n: st.tuples(
+        st.lists(st.integers(0, g - 1), min_size=n, max_size=n),
+        st.lists(st.integers(0, g - 1), min_size=n, max_size=n))))), seed=st.integers(0, 99))
+def test_pairing_gives_every_drawn_member_a_pose_keeping_the_most_with_their_own(draws, seed):
+    """Any two draws of hypothesis indices, in any order (multinomial resampling's are not
+    sorted): every drawn member goes to one drawn pose, and min(copies of the pose, copies of
+    the member) of each hypothesis stay together."""
+    g, (poses, members) = draws
+    poses, members = np.array(poses), np.array(members)
+    donors = _pair_members(poses, members, g, np.random.default_rng(seed))
+    assert sorted(donors) == sorted(members)
+    np.testing.assert_array_equal(
+        np.bincount(poses[donors == poses], minlength=g),
+        np.minimum(np.bincount(poses, minlength=g), np.bincount(members, minlength=g)))
 
 
 def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
