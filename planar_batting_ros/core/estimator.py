@@ -31,17 +31,24 @@ the members part, as their outlines touch differently. One update,
 4. *Resampling* of hypotheses (systematic by default) when their effective number, from the
    hypotheses' total weights ``W_g``, falls below ``resample_threshold * G``. The drawn
    hypotheses keep their shared centre of mass and velocity; each shape's members are drawn
-   afresh, by their own weights among that shape's members and independently of the poses
-   (a drawn member's angle and spin go to a drawn pose), and every member then weighs its
-   shape's posterior ``P_k``, which resampling leaves exactly as it was. Drawn with their
-   hypotheses, as they were before, a shape's members lived or died by the weight of the
-   other shapes' members beside them: a shape whose silhouette needs the angle and the spin
-   both right (an elongated or a three-fold one) lost its good ones to the disk's and egg's,
-   which fit at any angle: on seeds 0-79 (160 serves) the rounded triangle was named (0.9)
-   3 s after the serve in 2 of its 28 serves (11 now), all shapes in 66 % (81 % now). The
-   members' angles then meet
-   poses other than their own, a mean-field step that the set's spread of a few millimetres
-   after a few frames makes small. Then:
+   afresh, by their own weights among that shape's members, and every member then weighs its
+   shape's posterior ``P_k``, which resampling leaves exactly as it was. A drawn member's
+   angle and spin stay with its own pose as often as both draws allow and go to another drawn
+   pose otherwise (:func:`_pair_members`). Drawn with their hypotheses, as they were before,
+   a shape's members lived or died by the weight of the other shapes' members beside them: a
+   shape whose silhouette needs the angle and the spin both right (an elongated or a
+   three-fold one) lost its good ones to the disk's and egg's, which fit at any angle. On
+   seeds 0-79 (160 serves, N = 2,000) the rounded triangle was named (0.9) 3 s after the serve
+   in 2 of its 28 serves (13 now), all shapes in 66 % (78 % now). Pairing every member with a
+   pose at random did as well there, but on the paper's world, whose set is a metre wide, it
+   parted the angles from the poses they fit: claims of 0.9 on the true shape fell from 100 %
+   to 67 %. A moved member's angle and spin meet a centre of mass and velocity they were not
+   weighed with (after a bat impact, the velocity another angle's bounce gave). Moving whole
+   members instead (each keeping its own centre of mass) made claims of 0.9 right 93 % of the
+   time against 87 % (seeds 0-159) but named 3 points fewer, and a set put 0.23 m off the
+   object found it again more slowly (0.11 m off half a second later on one seed of
+   ``test_estimator_on_the_rig``): a shape's members then no longer follow the centres of
+   mass that the other shapes found. Then:
 
    - *roughening* (:mod:`~planar_batting_ros.core.roughening`): Gaussian jitter shaped like the
      set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
@@ -666,9 +673,6 @@ def _pair_members(poses: np.ndarray, members: np.ndarray, count: int,
     over go to the poses left over at random. This coupling of the two draws keeps the most
     of each member with the pose it was weighed on (a wide set, one camera of noise 0.1,
     needs them together), and moves the rest."""
-    import os
-    if os.environ.get("PB_INDEP"):
-        return rng.permutation(members)
     pose_copies = np.bincount(poses, minlength=count)
     own = np.minimum(pose_copies, np.bincount(members, minlength=count))
     order = np.argsort(poses, kind="stable")
