@@ -674,14 +674,15 @@ def _pair_members(poses: np.ndarray, members: np.ndarray, count: int,
     of each member with the pose it was weighed on (a wide set, one camera of noise 0.1,
     needs them together), and moves the rest."""
     pose_copies = np.bincount(poses, minlength=count)
-    own = np.minimum(pose_copies, np.bincount(members, minlength=count))
+    member_copies = np.bincount(members, minlength=count)
+    own = np.minimum(pose_copies, member_copies)
     order = np.argsort(poses, kind="stable")
     starts = np.cumsum(pose_copies) - pose_copies
     rank = np.empty(len(poses), dtype=np.int64)
     rank[order] = np.arange(len(poses)) - starts[poses[order]]
     keeps = rank < own[poses]
     donors = poses.copy()
-    left = np.repeat(np.arange(count), np.bincount(members, minlength=count) - own)
+    left = np.repeat(np.arange(count), member_copies - own)
     donors[~keeps] = rng.permutation(left)
     return donors
 

@@ -317,10 +317,10 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
     posterior = shape_posterior_knowing_the_start(
         Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
         run.bat_history, rng, samples=samples)
+    flying = window[reach]  # the impact-free flight's frames, leading the reached ones
     spin_known, effective = shape_posterior_knowing_the_spin(
         Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
-        run.bat_history, int(np.count_nonzero(window & reach)), spin_rng, samples=samples)
-    flying = elapsed[reach] <= min(first_impact, SILHOUETTE_WINDOW)
+        run.bat_history, int(np.count_nonzero(flying)), spin_rng, samples=samples)
     seen = {"pose_known_time": _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED),
             "spin_known_time": _first(elapsed[reach][flying],
                                       spin_known[flying, shape] >= IDENTIFIED),

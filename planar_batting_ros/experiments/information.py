@@ -93,6 +93,21 @@ def _flight_endpoints(simulator: Simulator, cameras: Sequence[CameraConfig],
     return images
 
 
+def _endpoint_jacobians(simulator: Simulator, cameras: Sequence[CameraConfig],
+                        params: np.ndarray, shape: int, times: np.ndarray,
+                        parameters: Sequence[int]) -> list[np.ndarray]:
+    """Per camera, (2F, len(parameters)) central differences of the endpoints of the flight
+    ``params`` starts (:func:`_flight_endpoints`) in the flight parameters ``parameters``."""
+    columns = []
+    for k in parameters:
+        delta = np.zeros(6)
+        delta[k] = JACOBIAN_STEP
+        ahead = _flight_endpoints(simulator, cameras, params + delta, shape, times)
+        behind = _flight_endpoints(simulator, cameras, params - delta, shape, times)
+        columns.append([(a[0] - b[0]) / (2 * JACOBIAN_STEP) for a, b in zip(ahead, behind)])
+    return [np.column_stack(per_camera) for per_camera in zip(*columns)]
+
+
 def flight_fisher_information(world: WorldConfig, shapes: ShapeCatalog, initial: np.ndarray,
                               duration: float, sigma: float | None = None,
                               cameras: Sequence[CameraConfig] | None = None) -> np.ndarray:
@@ -111,13 +126,7 @@ def flight_fisher_information(world: WorldConfig, shapes: ShapeCatalog, initial:
     for index, camera in enumerate(cameras):
         noise = camera.noise_stddev if sigma is None else sigma
         times = np.arange(0.0, duration + 1e-9, 1.0 / camera.rate)
-        jacobian = np.empty((2 * len(times), 6))
-        for k in range(6):
-            delta = np.zeros(6)
-            delta[k] = JACOBIAN_STEP
-            ahead = _flight_endpoints(simulator, [camera], params + delta, shape, times)[0][0]
-            behind = _flight_endpoints(simulator, [camera], params - delta, shape, times)[0][0]
-            jacobian[:, k] = (ahead - behind) / (2 * JACOBIAN_STEP)
+        jacobian = _endpoint_jacobians(simulator, [camera], params, shape, times, range(6))[0]
         seen = _flight_endpoints(simulator, [camera], params, shape, times)[0][1]
         jacobian = jacobian[seen & np.isfinite(jacobian).all(axis=1)]
         information += jacobian.T @ jacobian / noise ** 2
@@ -305,9 +314,8 @@ def shape_posterior_knowing_the_spin(simulator: Simulator, world: WorldConfig,
             covariance = np.cov(drawn.T, aweights=weights) + 1e-12 * np.eye(4)
         drawn_rows.append(drawn)
         log_weights.append(log_prior)
-    drawn = np.concatenate(drawn_rows)
-    bodies = BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2],
-                                   drawn[:, 3], start[5], np.repeat(np.arange(count), samples))
+    bodies = _drawn_bodies(np.concatenate(drawn_rows), start,
+                           np.repeat(np.arange(count), samples))
     posteriors = _follow_shapes(simulator, world, bodies, np.array(log_weights), start_time,
                                 frame_times, readings, bat, rng, step, floor,
                                 resample_from=flight_frames)
@@ -341,13 +349,18 @@ def _draws(centre: np.ndarray, covariance: np.ndarray, samples: int,
     return centre + normal @ factor.T, log_prior
 
 
+def _drawn_bodies(drawn: np.ndarray, start: np.ndarray, shape) -> BodyState:
+    """Bodies at the ``drawn`` (x0, y0, vx0, vy0) with ``start``'s angle and spin."""
+    return BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2], drawn[:, 3],
+                                 start[5], shape)
+
+
 def _flight_log_likelihood(simulator: Simulator, cameras: Sequence[CameraConfig], start,
                            shape: int, drawn: np.ndarray, times, readings, floor: float
                            ) -> np.ndarray:
     """(M,) log-likelihood of the frames ``readings`` at ``times`` for the flights from the
     ``drawn`` (x0, y0, vx0, vy0), with ``start``'s angle and spin."""
-    bodies = BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2],
-                                   drawn[:, 3], start[5], shape)
+    bodies = _drawn_bodies(drawn, start, shape)
     total = np.zeros(len(drawn))
     for elapsed, frame in zip(times, readings):
         moved = bodies.copy()
@@ -369,20 +382,14 @@ def _fit_flight(simulator: Simulator, cameras: Sequence[CameraConfig], measured:
     def residuals_and_jacobian(c):
         params = np.array([c[0], c[1], c[2], c[3], start[2], start[5]])
         predicted = _flight_endpoints(simulator, cameras, params, shape, times)
-        columns = []
-        for j in range(4):
-            delta = np.zeros(6)
-            delta[j] = JACOBIAN_STEP
-            ahead = _flight_endpoints(simulator, cameras, params + delta, shape, times)
-            behind = _flight_endpoints(simulator, cameras, params - delta, shape, times)
-            columns.append(np.concatenate([(a[0] - b[0]) / (2 * JACOBIAN_STEP) / noise
-                                           for a, b, (_, _, noise)
-                                           in zip(ahead, behind, measured)]))
+        jacobian = np.concatenate([
+            j / noise for j, (_, _, noise) in zip(
+                _endpoint_jacobians(simulator, cameras, params, shape, times, range(4)),
+                measured)])
         residual = np.concatenate([(values - p[0]) / noise
                                    for p, (values, _, noise) in zip(predicted, measured)])
         used = np.concatenate([p[1] & on_screen
                                for p, (_, on_screen, _) in zip(predicted, measured)])
-        jacobian = np.column_stack(columns)
         used &= np.isfinite(residual) & np.isfinite(jacobian).all(axis=1)
         return residual[used], jacobian[used]
 
