@@ -189,9 +189,7 @@ def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev
     """Readings (per frame, per camera) of a body started at ``start`` (7,) at t = 0 over the
     bat held level, which it meets at about 0.9 s (the start below); the bat's track; whether
     it bounced; the body at the end."""
-    bat = JointTrack()
-    bat.add(0.0, 0.0, 0.0)
-    bat.add(10.0, 0.0, 0.0)
+    bat = _still_bat()
     truth = BodyState.from_matrix(start)
     readings, t, bounced = [], 0.0, False
     for frame_time in times:
