@@ -102,8 +102,10 @@ def test_an_idle_planner_without_beliefs_lets_sim_time_go_on_a_frame_at_a_time(r
     assert rclpy_node.spin_until(lambda: clocks[-1] >= 3 * LEAD - REACHED, timeout=60), (
         clocks[-1], ros_graph.report())
     assert time.monotonic() - started >= 2 * IDLE_PACER_GRACE - IDLE_STATUS_PERIOD
-    assert statuses and all(m.idle and conversions.to_seconds(m.header.stamp) == 0.0
-                            for m in statuses)
+    # The statuses that released the clock may still wait in this node's queue behind the
+    # clock's messages (CI once found none taken yet when the clock had got there).
+    assert rclpy_node.spin_until(lambda: statuses, timeout=10), ros_graph.report()
+    assert all(m.idle and conversions.to_seconds(m.header.stamp) == 0.0 for m in statuses)
     codes = ros_graph.stop()
     assert codes == {"planner": 0, "world_sim": 0}, ros_graph.report()
     assert "frames gone on past an idle pacer" in ros_graph.processes["world_sim"].output()
