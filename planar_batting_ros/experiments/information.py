@@ -25,7 +25,14 @@ informations, add):
   (:func:`shape_posterior_knowing_the_start`): each shape is followed from the same start by a
   particle filter of its own over the impact noise (the world's physics and noise), whose
   running product of mean likelihoods is that shape's evidence. It sees both the silhouettes
-  and how each shape would have bounced; a filter, which must infer the start too, knows less.
+  and how each shape would have bounced; a filter, which must infer the start too, knows less;
+- the shape posterior of observers who infer the flight: one who knows the serve's angle and
+  spin (:func:`shape_posterior_knowing_the_spin`), and one who knows no more than a filter can,
+  the serve's distribution (:func:`shape_posterior_knowing_the_serves`): the Bayes posterior
+  itself, exact in impact-free flight as its importance draws grow, and through bounces as
+  good as its particle filter of each shape. Its mean top posterior bounds how often *any*
+  estimator puts 0.9 on the true shape; how often it does so itself is what a calibrated
+  posterior reaches.
 
 The position bounds:
 
@@ -66,14 +73,31 @@ JACOBIAN_STEP = 1e-6
 # The shape observer knowing the start resamples a shape's samples when their effective number
 # falls below this fraction of them.
 OBSERVER_RESAMPLE = 0.5
-# The shape observer knowing the angle and spin: Gauss-Newton rounds of each shape's fit of the
-# flight, and the spread of its importance draws per unit of the fit's standard errors.
-SPIN_KNOWN_ROUNDS = 6
-SPIN_KNOWN_INFLATION = 1.5
-# Its draws are redone about the weighted samples, at most SPIN_KNOWN_PASSES times in all,
-# while their effective number is below SPIN_KNOWN_ENOUGH of them.
-SPIN_KNOWN_PASSES = 3
-SPIN_KNOWN_ENOUGH = 0.25
+# The shape observers that infer the flight (knowing the angle and spin, or only the serve's
+# distribution): Levenberg-Marquardt rounds of each shape's fit of the flight, and the spread
+# of their importance draws per unit of the fit's standard errors.
+FIT_ROUNDS = 10
+DRAW_INFLATION = 1.5
+# Their draws are redone about the weighted samples, at most DRAW_PASSES times in all, while
+# their effective number is below ENOUGH_DRAWS of them.
+DRAW_PASSES = 3
+ENOUGH_DRAWS = 0.25
+# A component is redrawn about its weighted draws only when they are at least MOMENT_DRAWS
+# effective draws per unknown (fewer give no covariance); it keeps its fit otherwise.
+MOMENT_DRAWS = 4
+# A fit's endpoint that the fitted flight leaves off the screen costs this much chi-square
+# (five noise widths), so that a step cannot lower the cost by losing readings.
+LOST_ENDPOINT_COST = 25.0
+# The observer knowing only the serve's distribution fits each shape from ANGLE_STARTS angles
+# evenly round the turn (an outline of k-fold symmetry has k modes in the angle; an egg seen
+# side-on two mirror ones) and draws about every fit whose chi-square is within MODE_MARGIN of
+# the shape's best (the rest weigh less than exp(-MODE_MARGIN / 2) of it).
+ANGLE_STARTS = 8
+MODE_MARGIN = 40.0
+# The flight's unknowns, in the order of the fits' parameter vectors: x0, y0, vx0, vy0 [m, m/s],
+# phi0 [rad], omega [rad/s].
+FLIGHT_UNKNOWNS = 6
+ANGLE, SPIN = 4, 5
 
 
 def _flight_endpoints(simulator: Simulator, cameras: Sequence[CameraConfig],
@@ -119,7 +143,7 @@ def flight_fisher_information(world: WorldConfig, shapes: ShapeCatalog, initial:
     replaces every camera's noise).
     """
     cameras = world.cameras if cameras is None else cameras
-    params = np.array([initial[0], initial[1], initial[3], initial[4], initial[2], initial[5]])
+    params = _flight_parameters(initial)
     shape = int(initial[6])
     simulator = Simulator(world, shapes)
     information = np.zeros((6, 6))
@@ -280,46 +304,97 @@ def shape_posterior_knowing_the_spin(simulator: Simulator, world: WorldConfig,
     mass sees the shift itself.
 
     Each shape's evidence integrates the frames' likelihood over the flight's four unknowns
-    (x0, y0, vx0, vy0) under the serve's flat prior (flat over the posterior's millimetres):
-    ``samples`` importance draws per shape from a Gaussian about that shape's least-squares fit
-    of the flight's on-screen endpoints (SPIN_KNOWN_ROUNDS Gauss-Newton rounds from the truth),
-    its covariance the fit's times SPIN_KNOWN_INFLATION squared, redrawn about the weighted
-    draws' own moments while too few of them carry the flight's weight; the draws are then
-    followed through the bounces by :func:`_follow_shapes`. Exact as the samples grow, where
-    the draws cover the posterior; the effective numbers say how well they do.
+    (x0, y0, vx0, vy0) under the serve's flat prior (flat over the posterior's millimetres),
+    by :func:`_flight_draws`; the draws are then followed through the bounces by
+    :func:`_follow_shapes`. Exact as the samples grow, where the draws cover the posterior;
+    the effective numbers say how well they do.
     """
+    return _infer_the_flight(simulator, world, start, start_time, frame_times, readings, bat,
+                             flight_frames, rng, samples, step, floor, free=(0, 1, 2, 3),
+                             angles=[float(start[2])])
+
+
+def shape_posterior_knowing_the_serves(simulator: Simulator, world: WorldConfig,
+                                       start: np.ndarray, start_time: float,
+                                       frame_times: np.ndarray, readings: Sequence,
+                                       bat: JointTrack, flight_frames: int,
+                                       rng: np.random.Generator, samples: int = 256,
+                                       step: float = 0.005,
+                                       floor: float = camera_model.DEFAULT_FLOOR
+                                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The shape posterior of an observer who knows no more than a filter can: the serve's
+    distribution (the angle uniform over the turn, the spin uniform in the world's
+    ``serve.spin_range``, the centre of mass and its velocity flat over the posterior's
+    millimetres), the bat's motion and the physics; as
+    :func:`shape_posterior_knowing_the_spin` returns.
+
+    This is the Bayes posterior of the shape given the readings, the one a calibrated filter
+    would give; no estimator can know more. So the mean over serves of its largest posterior
+    bounds the fraction of serves in which *any* estimator puts 0.9 on the true shape (it puts
+    0.9 on at most one shape, which is the true one with at most that chance), and the
+    fraction of serves in which it puts 0.9 on the true shape is what a calibrated posterior
+    reaches. It knows less than the observer knowing the angle and spin: a shape whose
+    outline turns pays for the angles and spins the readings rule out (the Occam factor), which
+    a disk, the same at every angle, does not.
+
+    Each shape's evidence integrates over all six unknowns of the flight (:func:`_flight_draws`
+    about fits from ANGLE_STARTS angles), the draws then followed through the bounces.
+    """
+    period = 2.0 * math.pi
+    angles = [float(start[2]) + period * j / ANGLE_STARTS for j in range(ANGLE_STARTS)]
+    return _infer_the_flight(simulator, world, start, start_time, frame_times, readings, bat,
+                             flight_frames, rng, samples, step, floor,
+                             free=tuple(range(FLIGHT_UNKNOWNS)), angles=angles)
+
+
+def _infer_the_flight(simulator: Simulator, world: WorldConfig, start: np.ndarray,
+                      start_time: float, frame_times: np.ndarray, readings: Sequence,
+                      bat: JointTrack, flight_frames: int, rng: np.random.Generator,
+                      samples: int, step: float, floor: float, free: tuple, angles: list
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The observers inferring the flight's unknowns ``free`` (indices into the parameters
+    x0, y0, vx0, vy0, phi0, omega; the others are ``start``'s), fits started from each of
+    ``angles``: per shape, importance draws over the first ``flight_frames`` frames, then
+    followed by :func:`_follow_shapes`."""
     shapes = simulator.shapes
     count = len(shapes)
     times = np.asarray(frame_times, dtype=float) - float(start_time)
     flight = times[:flight_frames], readings[:flight_frames]
-    measured = _endpoints_read(world.cameras, flight[1])
     serve = world.serve
-    prior_scale = np.array([np.ptp(serve.x_range), np.ptp(serve.y_range), serve.speed_range,
-                            serve.speed_range]) / 2.0
+    prior_scale = np.array([np.ptp(serve.x_range) / 2.0, np.ptp(serve.y_range) / 2.0,
+                            serve.speed_range, serve.speed_range,
+                            math.pi / math.sqrt(3.0),  # a uniform angle's spread
+                            max(serve.spin_range, 1e-3) / math.sqrt(3.0)])[list(free)]
+    measured = _endpoints_read(world.cameras, flight[1])
     effective = np.empty(count)
-    drawn_rows, log_weights = [], []
+    rows, log_weights = [], []
     for shape in range(count):
-        centre, covariance = _fit_flight(simulator, world.cameras, measured, start, shape,
-                                         flight[0], prior_scale)
-        for _ in range(SPIN_KNOWN_PASSES):
-            drawn, log_prior = _draws(centre, covariance, samples, rng)
-            weights = normalized_weights(log_prior + _flight_log_likelihood(
-                simulator, world.cameras, start, shape, drawn, *flight, floor))
-            effective[shape] = 1.0 / float(np.sum(weights ** 2))
-            if effective[shape] >= SPIN_KNOWN_ENOUGH * samples:
-                break
-            # A fit whose basin misses the posterior (a shape the readings rule out bends
-            # the likelihood): the next draws about the weighted draws' own moments.
-            centre = weights @ drawn
-            covariance = np.cov(drawn.T, aweights=weights) + 1e-12 * np.eye(4)
-        drawn_rows.append(drawn)
+        modes = [_fit_flight(simulator, world.cameras, measured, _with_angle(start, angle),
+                             shape, flight[0], prior_scale, free) for angle in angles]
+        best = min(cost for _, _, cost in modes)
+        modes = [(centre, covariance) for centre, covariance, cost in modes
+                 if cost <= best + MODE_MARGIN]
+        drawn, log_prior, effective[shape] = _flight_draws(
+            simulator, world, start, shape, flight, modes, free, samples, rng, floor)
+        rows.append(drawn)
         log_weights.append(log_prior)
-    bodies = _drawn_bodies(np.concatenate(drawn_rows), start,
+    bodies = _drawn_bodies(np.concatenate(rows), start, free,
                            np.repeat(np.arange(count), samples))
     posteriors = _follow_shapes(simulator, world, bodies, np.array(log_weights), start_time,
                                 frame_times, readings, bat, rng, step, floor,
                                 resample_from=flight_frames)
     return posteriors, effective
+
+
+def _with_angle(start: np.ndarray, angle: float) -> np.ndarray:
+    moved = np.array(start, dtype=float)
+    moved[2] = angle
+    return moved
+
+
+def _flight_parameters(start: np.ndarray) -> np.ndarray:
+    """(6,) x0, y0, vx0, vy0, phi0, omega of the state ``start`` (7,)."""
+    return np.array([start[0], start[1], start[3], start[4], start[2], start[5]], dtype=float)
 
 
 def _endpoints_read(cameras: Sequence[CameraConfig], readings: Sequence) -> list:
@@ -337,30 +412,119 @@ def _endpoints_read(cameras: Sequence[CameraConfig], readings: Sequence) -> list
     return measured
 
 
-def _draws(centre: np.ndarray, covariance: np.ndarray, samples: int,
-           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``samples`` draws about ``centre`` with ``covariance`` times SPIN_KNOWN_INFLATION
-    squared, and their log importance weights under a flat prior, ``-log q - log samples``
-    (up to a constant alike for every shape)."""
-    factor = SPIN_KNOWN_INFLATION * np.linalg.cholesky(covariance)
-    normal = rng.standard_normal((samples, len(centre)))
-    log_prior = (0.5 * np.sum(normal ** 2, axis=1) + float(np.sum(np.log(np.diag(factor))))
-                 - math.log(samples))
-    return centre + normal @ factor.T, log_prior
+def _flight_draws(simulator: Simulator, world: WorldConfig, start: np.ndarray, shape: int,
+                  flight: tuple, modes: list, free: tuple, samples: int,
+                  rng: np.random.Generator, floor: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """``samples`` importance draws of the unknowns ``free`` from an even mixture of Gaussians
+    about the fits ``modes`` ((centre, covariance) each, the covariance times DRAW_INFLATION
+    squared), with their log weights under the serve's prior (``-log q - log samples``, up to
+    a constant alike for every shape; minus infinity for a spin outside the serve's range),
+    and their effective number over the ``flight`` (times, readings). While too few carry the
+    flight's weight, each component is redrawn about the draws it is responsible for (a fit
+    whose basin misses the posterior: a shape the readings rule out bends the likelihood),
+    where they are enough for a covariance."""
+    angle = free.index(ANGLE) if ANGLE in free else None
+    spin = free.index(SPIN) if SPIN in free else None
+    for _ in range(DRAW_PASSES):
+        if spin is not None:
+            # A shape the readings rule out may fit best at a spin no serve has: its draws
+            # then start from the nearest the serve allows, so that some are inside.
+            modes = [(_clipped(centre, spin, world.serve.spin_range), covariance)
+                     for centre, covariance in modes]
+        factors = [DRAW_INFLATION * np.linalg.cholesky(covariance) for _, covariance in modes]
+        component = rng.integers(len(modes), size=samples)
+        normal = rng.standard_normal((samples, len(free)))
+        drawn = np.array([modes[c][0] for c in component]) + np.einsum(
+            "nij,nj->ni", np.array(factors)[component], normal)
+        if angle is not None:
+            drawn[:, angle] = _wrapped(drawn[:, angle])
+        log_q = _mixture_log_density(drawn, [centre for centre, _ in modes], factors, angle)
+        top = log_q.max(axis=0)
+        log_mixture = top + np.log(np.exp(log_q - top).mean(axis=0))
+        log_prior = -log_mixture - math.log(samples)
+        if spin is not None:
+            log_prior[np.abs(drawn[:, spin]) > world.serve.spin_range] = -math.inf
+        weights = normalized_weights(log_prior + _flight_log_likelihood(
+            simulator, world.cameras, start, shape, drawn, free, *flight, floor))
+        effective = 1.0 / float(np.sum(weights ** 2))
+        if effective >= ENOUGH_DRAWS * samples:
+            break
+        responsibility = np.exp(log_q - log_mixture) / len(modes) * weights  # (modes, M)
+        modes = [_weighted_moments(drawn, r, angle, mode[0])
+                 if _effective_count(r) >= MOMENT_DRAWS * len(free) else mode
+                 for r, mode in zip(responsibility, modes)]
+    return drawn, log_prior, effective
 
 
-def _drawn_bodies(drawn: np.ndarray, start: np.ndarray, shape) -> BodyState:
-    """Bodies at the ``drawn`` (x0, y0, vx0, vy0) with ``start``'s angle and spin."""
-    return BodyState.from_arrays(drawn[:, 0], drawn[:, 1], start[2], drawn[:, 2], drawn[:, 3],
-                                 start[5], shape)
+def _mixture_log_density(drawn: np.ndarray, centres: list, factors: list,
+                         angle: int | None) -> np.ndarray:
+    """(modes, M) log densities (less the constant (2 pi)^(d/2)) of each mixture component at
+    the ``drawn`` points, the angle (column ``angle``) wrapped: a component wide in the angle
+    (a disk's, which nothing sees) has mass in every turn."""
+    turns = range(-3, 4) if angle is not None else (0,)
+    densities = []
+    for centre, factor in zip(centres, factors):
+        inverse = np.linalg.inv(factor)
+        log_norm = float(np.sum(np.log(np.diag(factor))))
+        per_turn = []
+        for turn in turns:
+            offset = drawn - centre
+            if angle is not None:
+                offset[:, angle] += 2.0 * math.pi * turn
+            z = offset @ inverse.T
+            per_turn.append(-0.5 * np.sum(z * z, axis=1) - log_norm)
+        per_turn = np.array(per_turn)
+        top = per_turn.max(axis=0)
+        densities.append(top + np.log(np.exp(per_turn - top).sum(axis=0)))
+    return np.array(densities)
+
+
+def _clipped(centre: np.ndarray, index: int, bound: float) -> np.ndarray:
+    clipped = centre.copy()
+    clipped[index] = min(max(clipped[index], -bound), bound)
+    return clipped
+
+
+def _effective_count(weights: np.ndarray) -> float:
+    """The effective number of draws of unnormalised ``weights`` (0 when all are zero)."""
+    top = float(weights.max())
+    if not top > 0:
+        return 0.0
+    scaled = weights / top  # weights of 1e-170 would square to zero
+    return float(scaled.sum()) ** 2 / float(np.sum(scaled ** 2))
+
+
+def _weighted_moments(drawn: np.ndarray, weights: np.ndarray, angle: int | None,
+                      centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The weighted mean and covariance of ``drawn``, the angle as offsets about ``centre``'s."""
+    offsets = drawn - centre
+    if angle is not None:
+        offsets[:, angle] = _wrapped(offsets[:, angle])
+    weights = weights / weights.sum()
+    mean = weights @ offsets
+    covariance = np.cov(offsets.T, aweights=weights) + 1e-12 * np.eye(len(centre))
+    return centre + mean, covariance
+
+
+def _wrapped(angle):
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _drawn_bodies(drawn: np.ndarray, start: np.ndarray, free: tuple, shape) -> BodyState:
+    """Bodies at the ``drawn`` values of the flight's unknowns ``free``, the others
+    ``start``'s."""
+    params = np.repeat(_flight_parameters(start)[None, :], len(drawn), axis=0)
+    params[:, list(free)] = drawn
+    return BodyState.from_arrays(params[:, 0], params[:, 1], params[:, 4], params[:, 2],
+                                 params[:, 3], params[:, 5], shape)
 
 
 def _flight_log_likelihood(simulator: Simulator, cameras: Sequence[CameraConfig], start,
-                           shape: int, drawn: np.ndarray, times, readings, floor: float
-                           ) -> np.ndarray:
+                           shape: int, drawn: np.ndarray, free: tuple, times, readings,
+                           floor: float) -> np.ndarray:
     """(M,) log-likelihood of the frames ``readings`` at ``times`` for the flights from the
-    ``drawn`` (x0, y0, vx0, vy0), with ``start``'s angle and spin."""
-    bodies = _drawn_bodies(drawn, start, shape)
+    ``drawn`` values of the unknowns ``free``."""
+    bodies = _drawn_bodies(drawn, start, free, shape)
     total = np.zeros(len(drawn))
     for elapsed, frame in zip(times, readings):
         moved = bodies.copy()
@@ -370,34 +534,50 @@ def _flight_log_likelihood(simulator: Simulator, cameras: Sequence[CameraConfig]
 
 
 def _fit_flight(simulator: Simulator, cameras: Sequence[CameraConfig], measured: list,
-                start: np.ndarray, shape: int, times: np.ndarray, prior_scale: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Least squares of one shape's flight (angle and spin those of ``start``) to the
-    on-screen endpoints ``measured`` (per camera: values (2F,), on-screen mask, noise): the
-    fitted (x0, y0, vx0, vy0) and their covariance, the inverse of the Gauss-Newton
-    information plus ``prior_scale``'s (4,) (the serve's spread, so that a flight of a frame
-    or two still gives a proposal)."""
-    centre = np.array([start[0], start[1], start[3], start[4]], dtype=float)
+                start: np.ndarray, shape: int, times: np.ndarray, prior_scale: np.ndarray,
+                free: tuple = (0, 1, 2, 3)) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least squares of one shape's flight from ``start`` to the on-screen endpoints
+    ``measured`` (per camera: values (2F,), on-screen mask, noise) in the unknowns ``free``
+    (the others ``start``'s), by FIT_ROUNDS rounds of Levenberg-Marquardt from ``start``:
+    the fitted unknowns, their covariance (the inverse of the Gauss-Newton information plus
+    ``prior_scale``'s, so that a flight of a frame or two, or an unknown the readings do not
+    see, still gives a proposal) and the fit's chi-square."""
+    params = _flight_parameters(start)
+    free = list(free)
+    prior_information = np.diag(np.asarray(prior_scale, dtype=float) ** -2.0)
 
-    def residuals_and_jacobian(c):
-        params = np.array([c[0], c[1], c[2], c[3], start[2], start[5]])
+    def cost_and_jacobian(values):
+        params[free] = values
         predicted = _flight_endpoints(simulator, cameras, params, shape, times)
         jacobian = np.concatenate([
             j / noise for j, (_, _, noise) in zip(
-                _endpoint_jacobians(simulator, cameras, params, shape, times, range(4)),
+                _endpoint_jacobians(simulator, cameras, params, shape, times, free),
                 measured)])
         residual = np.concatenate([(values - p[0]) / noise
                                    for p, (values, _, noise) in zip(predicted, measured)])
-        used = np.concatenate([p[1] & on_screen
-                               for p, (_, on_screen, _) in zip(predicted, measured)])
+        read = np.concatenate([on_screen for _, on_screen, _ in measured])
+        used = np.concatenate([p[1] for p in predicted]) & read
         used &= np.isfinite(residual) & np.isfinite(jacobian).all(axis=1)
-        return residual[used], jacobian[used]
+        cost = float(residual[used] @ residual[used]) + LOST_ENDPOINT_COST * int(
+            np.count_nonzero(read & ~used))
+        return cost, residual[used], jacobian[used]
 
-    for _ in range(SPIN_KNOWN_ROUNDS):
-        residual, jacobian = residuals_and_jacobian(centre)
-        centre = centre + np.linalg.lstsq(jacobian, residual, rcond=None)[0]
-    _, jacobian = residuals_and_jacobian(centre)
-    return centre, np.linalg.inv(jacobian.T @ jacobian + np.diag(prior_scale ** -2.0))
+    values = params[free].copy()
+    cost, residual, jacobian = cost_and_jacobian(values)
+    damping = 1e-3
+    for _ in range(FIT_ROUNDS):
+        information = jacobian.T @ jacobian + prior_information
+        trial = values + np.linalg.solve(
+            information + damping * np.diag(np.diag(information)), jacobian.T @ residual)
+        trial_cost, trial_residual, trial_jacobian = cost_and_jacobian(trial)
+        if trial_cost < cost:
+            values, cost, residual, jacobian = trial, trial_cost, trial_residual, trial_jacobian
+            damping *= 0.3
+        else:
+            damping *= 10.0
+    if ANGLE in free:
+        values[free.index(ANGLE)] = float(_wrapped(values[free.index(ANGLE)]))
+    return values, np.linalg.inv(jacobian.T @ jacobian + prior_information), cost
 
 
 def grid_about(center: Sequence[float], half_width: float, spacing: float,

@@ -20,6 +20,7 @@ from planar_batting_ros.experiments.information import (
     largest_disk_mass,
     position_posteriors_knowing_the_rest,
     shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_serves,
     shape_posterior_knowing_the_spin,
     shape_posterior_knowing_the_start,
 )
@@ -149,10 +150,37 @@ def test_knowing_the_angle_and_spin_but_not_where_a_still_triangle_passes_for_ro
         assert effective.min() > 0.25 * 256
 
 
+def _log_quadrature(simulator, shape, start, times, readings, free):
+    """log of the frames' likelihood integrated over the flight's unknowns ``free`` (indices
+    of x0, y0, vx0, vy0, phi0, omega), in units of the flat prior's density: a grid of 7 points
+    a dimension over five standard errors either side of the shape's fit (the trapezoid rule
+    of a Gaussian at 1.7 standard errors a step is exact to 0.2 % a dimension)."""
+    measured = _endpoints_read(WORLD.cameras, readings)
+    centre, covariance, _ = _fit_flight(simulator, WORLD.cameras, measured, start, shape,
+                                        times, np.full(len(free), 1e3), free)
+    axis = np.linspace(-5.0, 5.0, 7)
+    grid = np.stack(np.meshgrid(*[axis] * len(free), indexing="ij"), -1).reshape(-1, len(free))
+    factor = np.linalg.cholesky(covariance)
+    params = np.repeat([[start[0], start[1], start[3], start[4], start[2], start[5]]],
+                       len(grid), axis=0)
+    params[:, list(free)] = centre + grid @ factor.T
+    bodies = BodyState.from_arrays(params[:, 0], params[:, 1], params[:, 4], params[:, 2],
+                                   params[:, 3], params[:, 5], shape)
+    total = np.zeros(len(grid))
+    for elapsed, frame in zip(times, readings):
+        moved = bodies.copy()
+        simulator.fly(moved, elapsed)
+        total += _frame_log_likelihood(SHAPES, moved, WORLD.cameras, frame, 1e-3)
+    total[np.abs(params[:, 5]) > WORLD.serve.spin_range] = -np.inf  # the serve's spins only
+    top = total.max()
+    cell = (axis[1] - axis[0]) ** len(free)
+    return top + np.log(np.exp(total - top).sum() * cell) + np.log(np.diag(factor)).sum()
+
+
 def test_knowing_the_angle_and_spin_a_shape_s_evidence_is_the_integral_over_the_flight():
     """The observer's evidence ratio of two shapes matches a quadrature of the frames'
-    likelihood over the flight's four unknowns (a grid of 11^4 points over five standard
-    errors of each shape's fit, the prior flat), within the importance draws' noise."""
+    likelihood over the flight's four unknowns (:func:`_log_quadrature`, the prior flat),
+    within the importance draws' noise."""
     frames = 40
     truths, readings = _flight_readings(WORLD, TRIANGLE, frames, seed=5, spin=0.6)
     times = np.arange(frames) / WORLD.cameras[0].rate
@@ -160,29 +188,45 @@ def test_knowing_the_angle_and_spin_a_shape_s_evidence_is_the_integral_over_the_
     posterior, _ = shape_posterior_knowing_the_spin(
         simulator, WORLD, truths[0], 0.0, times, readings, _still_bat(), frames,
         np.random.default_rng(3), samples=2048)
-    measured = _endpoints_read(WORLD.cameras, readings)
-    axis = np.linspace(-5.0, 5.0, 11)
-    grid = np.stack(np.meshgrid(axis, axis, axis, axis, indexing="ij"), -1).reshape(-1, 4)
-    log_evidence = {}
-    for shape in (TRIANGLE, DISK, SHAPES.names.index("egg")):
-        centre, covariance = _fit_flight(simulator, WORLD.cameras, measured, truths[0], shape,
-                                         times, np.full(4, 1e3))
-        factor = np.linalg.cholesky(covariance)
-        points = centre + grid @ factor.T
-        bodies = BodyState.from_arrays(points[:, 0], points[:, 1], truths[0, 2], points[:, 2],
-                                       points[:, 3], truths[0, 5], shape)
-        total = np.zeros(len(points))
-        for elapsed, frame in zip(times, readings):
-            moved = bodies.copy()
-            simulator.fly(moved, elapsed)
-            total += _frame_log_likelihood(SHAPES, moved, WORLD.cameras, frame, 1e-3)
-        top = total.max()
-        log_evidence[shape] = (top + np.log(np.exp(total - top).sum())
-                               + np.log(np.diag(factor)).sum())
+    log_evidence = {shape: _log_quadrature(simulator, shape, truths[0], times, readings,
+                                           range(4))
+                    for shape in (TRIANGLE, DISK, SHAPES.names.index("egg"))}
     for shape in (DISK, SHAPES.names.index("egg")):
         observed = np.log(posterior[-1, TRIANGLE] / posterior[-1, shape])
         expected = log_evidence[TRIANGLE] - log_evidence[shape]
         assert abs(observed - expected) < 0.3, (SHAPES.names[shape], observed, expected)
+
+
+def test_knowing_only_the_serves_a_turning_shape_pays_for_the_angles_and_spins_it_rules_out():
+    """The observer knowing only the serve's distribution weighs the squircle by its
+    likelihood integrated over all six unknowns of the flight under the serve's prior (the
+    angle uniform over the turn, where the outline has four modes; the spin uniform in the
+    serve's range), and the disk, which looks the same at any angle and spin, by the integral
+    over four: their evidence ratio matches quadratures of both within the draws' noise, and
+    is below the one of the observer who knows the angle and spin by the squircle's Occam
+    factor (the share of the prior's angles and spins the readings leave it, some 3 nats)."""
+    frames = 40
+    squircle = SHAPES.names.index("squircle_0.46")
+    truths, readings = _flight_readings(WORLD, squircle, frames, seed=5, spin=0.6)
+    times = np.arange(frames) / WORLD.cameras[0].rate
+    simulator = Simulator(WORLD, SHAPES)
+    posterior, effective = shape_posterior_knowing_the_serves(
+        simulator, WORLD, truths[0], 0.0, times, readings, _still_bat(), frames,
+        np.random.default_rng(4), samples=2048)
+    knowing_spin, _ = shape_posterior_knowing_the_spin(
+        simulator, WORLD, truths[0], 0.0, times, readings, _still_bat(), frames,
+        np.random.default_rng(4), samples=2048)
+    assert np.allclose(posterior.sum(axis=1), 1.0)
+    modes = 2.0 * np.pi / SHAPES.symmetry_period[squircle]
+    spin_density = 1.0 / (2.0 * WORLD.serve.spin_range)
+    expected = (_log_quadrature(simulator, squircle, truths[0], times, readings, range(6))
+                + np.log(modes * spin_density / (2.0 * np.pi))
+                - _log_quadrature(simulator, DISK, truths[0], times, readings, range(4)))
+    observed = np.log(posterior[-1, squircle] / posterior[-1, DISK])
+    assert abs(observed - expected) < 0.3, (observed, expected)
+    occam = np.log(knowing_spin[-1, squircle] / knowing_spin[-1, DISK]) - observed
+    assert 2.0 < occam < 5.0, occam
+    assert effective[[squircle, DISK]].min() > 0.1 * 2048, effective
 
 
 def _readings_through_a_bounce(world, simulator, start, times, rng, noise_stddev=None):
