@@ -11,11 +11,12 @@ issue's, each printed next to its target and the bound it is held against (what 
 estimator could reach, :mod:`.information`):
 
 - shape: the posterior on the true shape 3 s after the serve (>= 0.9 counts as identified),
-  against the top posterior of an observer who knows the serve's angle and spin but not where
-  the object is, and beside it of one who knows the serve's whole state (a posterior >= 0.9
-  names its most probable shape, and no estimator's most probable shape is right more often
-  than an observer who knows more says with its top posterior, on average; the first knows
-  less than the second, so it bounds tighter); the mean log score on the true shape
+  against the Bayes posterior, the observer who knows only the serve's distribution: its top
+  posterior bounds it (a posterior >= 0.9 names its most probable shape, and no estimator's
+  most probable shape is right more often than the Bayes posterior's top says, on average),
+  and how often it puts 0.9 on the true shape itself is what a calibrated filter reaches;
+  beside them the top posteriors of observers who know more (the serve's angle and spin, its
+  whole state), which bound the row more loosely; the mean log score on the true shape
   at every 0.1 s from 1 to 4 s after the serve, its worst time against the score of the one
   who knows the serve's state then (the log score is proper: in expectation no posterior
   scores above the one that knows more);
@@ -58,6 +59,7 @@ from planar_batting_ros.experiments.information import (
     largest_disk_mass,
     position_posteriors_knowing_the_rest,
     shape_posterior_knowing_the_pose,
+    shape_posterior_knowing_the_serves,
     shape_posterior_knowing_the_spin,
     shape_posterior_knowing_the_start,
 )
@@ -111,6 +113,8 @@ OBSERVER_HORIZON = 4.0
 # Lowest posterior of the true shape the log score counts: a shape left without particles
 # would score minus infinity; this caps the penalty of one serve at log2(7e-3) = -7.2 bits.
 SCORE_FLOOR = 1e-3
+# Posterior from which an observer's shape counts when its draws' quality is reported.
+MATTERS = 0.01
 
 
 @dataclass
@@ -168,6 +172,12 @@ class ServeRecord:
     spin_known_shape_time: float = math.nan
     spin_known_window_top: float = math.nan
     spin_known_effective: float = math.nan
+    # The same of the observer knowing only the serve's distribution (the Bayes posterior),
+    # and its posterior on the true shape SHAPE_WINDOW after the serve
+    bayes_shape_time: float = math.nan
+    bayes_window_top: float = math.nan
+    bayes_window_true: float = math.nan
+    bayes_effective: float = math.nan
     entropy_slope: float = math.nan  # [nat/s] least-squares slope in impact-free flight
     entropy_jumps: list = field(default_factory=list)  # per impact: max rise within 0.5 s
 
@@ -228,7 +238,10 @@ def serve_records(run: Run, trial: int, world: WorldConfig, shapes: ShapeCatalog
             position_known.get((index, FLIGHT), ()), math.nan, math.nan, math.nan,
             spin_known_shape_time=seen["spin_known_time"],
             spin_known_window_top=seen["spin_known_window_top"],
-            spin_known_effective=seen["spin_known_effective"])
+            spin_known_effective=seen["spin_known_effective"],
+            bayes_shape_time=seen["bayes_time"], bayes_window_top=seen["bayes_window_top"],
+            bayes_window_true=seen["bayes_window_true"],
+            bayes_effective=seen["bayes_effective"])
         if first_impact > FLIGHT and elapsed[-1] >= FLIGHT:
             record.flight_mean_error = _at(elapsed, mean_error, FLIGHT)
             record.flight_best_error = _at(elapsed, best_error, FLIGHT)
@@ -313,7 +326,7 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
     reach = elapsed <= OBSERVER_HORIZON + 1e-9
     times, reached = np.array([f.time for f in frames])[reach], [
         r for r, w in zip(readings, reach) if w]
-    spin_rng = rng.spawn(1)[0]  # the observer knowing the start keeps its own draws
+    spin_rng, bayes_rng = rng.spawn(2)  # the observer knowing the start keeps its own draws
     posterior = shape_posterior_knowing_the_start(
         Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
         run.bat_history, rng, samples=samples)
@@ -321,11 +334,18 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
     spin_known, effective = shape_posterior_knowing_the_spin(
         Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
         run.bat_history, int(np.count_nonzero(flying)), spin_rng, samples=samples)
+    bayes, bayes_effective = shape_posterior_knowing_the_serves(
+        Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
+        run.bat_history, int(np.count_nonzero(flying)), bayes_rng, samples=samples)
     seen = {"pose_known_time": _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED),
             "spin_known_time": _first(elapsed[reach][flying],
                                       spin_known[flying, shape] >= IDENTIFIED),
             "spin_known_window_top": _at(elapsed[reach], spin_known.max(axis=1), SHAPE_WINDOW),
-            "spin_known_effective": float(effective.min()),
+            "spin_known_effective": _fewest_that_matter(effective, spin_known, flying),
+            "bayes_time": _first(elapsed[reach][flying], bayes[flying, shape] >= IDENTIFIED),
+            "bayes_window_top": _at(elapsed[reach], bayes.max(axis=1), SHAPE_WINDOW),
+            "bayes_window_true": _at(elapsed[reach], bayes[:, shape], SHAPE_WINDOW),
+            "bayes_effective": _fewest_that_matter(bayes_effective, bayes, flying),
             "start_known_time": math.nan, "start_known_claim": None,
             "start_known_score": math.nan,
             "window_top": _at(elapsed[reach], posterior.max(axis=1), SHAPE_WINDOW),
@@ -340,6 +360,17 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
         seen["start_known_score"] = shape_score(posterior[bounce][-1, shape],
                                                 posterior.shape[1])
     return seen
+
+
+def _fewest_that_matter(effective: np.ndarray, posterior: np.ndarray,
+                        flying: np.ndarray) -> float:
+    """The fewest effective draws of the shapes left with MATTERS or more of an observer's
+    ``posterior`` (F, S) at the end of the impact-free flight (frames ``flying``): a shape the
+    readings rule out bends the likelihood away from its fit, and its few count for
+    nothing."""
+    end = max(int(np.count_nonzero(flying)) - 1, 0)
+    matters = posterior[end] >= MATTERS
+    return float(effective[matters].min()) if matters.any() else math.nan
 
 
 def observer_spacing(world: WorldConfig) -> float:
@@ -522,6 +553,10 @@ def _trial_star(arguments):
 # a count; a target "" is a row kept for context.
 ROWS = (
     ("identified", "shape: p(true shape) >= 0.9, 3 s after the serve", "%", ">= 90 %"),
+    ("identified_calibrated", "... the Bayes posterior (the serve's distribution known, no "
+     "more): what a calibrated filter reaches", "%", ""),
+    ("identified_spin_known", "... for an observer who also knows the serve's angle and spin",
+     "%", ""),
     ("identified_start_known", "... for an observer who also knows where the object is",
      "%", ""),
     ("worst_score", "shape: mean log score on the true shape, at its worst time 1-4 s after "
@@ -575,6 +610,8 @@ def summary(records: list[ServeRecord]) -> dict:
     return {
         "identified": _fraction([r.window_shape_probability >= IDENTIFIED for r in records
                                  if not math.isnan(r.window_shape_probability)]),
+        "identified_calibrated": None,
+        "identified_spin_known": None,
         "identified_start_known": None,
         "worst_score": scores[worst] if worst is not None else math.nan,
         "worst_score_time": SCORE_TIMES[worst] if worst is not None else math.nan,
@@ -621,7 +658,12 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
     at_worst = (scores[SCORE_TIMES.index(worst_score_time)]
                 if worst_score_time in SCORE_TIMES else math.nan)
     return {
-        "identified": ("at most, knowing the serve's angle and spin", _mean(
+        "identified": ("at most (any estimator), the Bayes posterior's top", _mean(
+            [r.bayes_window_top for r in records if not math.isnan(r.bayes_window_top)])),
+        "identified_calibrated": ("calibrated", _fraction(
+            [r.bayes_window_true >= IDENTIFIED for r in records
+             if not math.isnan(r.bayes_window_true)])),
+        "identified_spin_known": ("at most", _mean(
             [r.spin_known_window_top for r in records
              if not math.isnan(r.spin_known_window_top)])),
         "identified_start_known": ("at most", _mean(
@@ -648,8 +690,8 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
         "first_claim_right": ("the same observer", _fraction(
             [r.start_known_claim_right for r in bounced
              if r.start_known_claim_right is not None])),
-        "flight_identified": ("observer knowing the angle and spin", _fraction(
-            [math.isfinite(r.spin_known_shape_time) for r in records])),
+        "flight_identified": ("the Bayes posterior", _fraction(
+            [math.isfinite(r.bayes_shape_time) for r in records])),
     }
 
 
@@ -828,12 +870,15 @@ def main(argv=None) -> int:
             verdict = "negligible" if edge <= EDGE_WEIGHT else "NOT negligible: widen the box"
             print(f"note: largest observer posterior weight on its grid's edge: {edge:.1e} "
                   f"({verdict})", file=sys.stderr)
-        effective = [r.spin_known_effective for r in records[0]]
-        if effective:
-            print(f"note: the observer knowing the angle and spin keeps at least "
-                  f"{min(effective):.0f} effective samples of {args.shape_samples} per shape "
-                  f"(median over serves of its fewest: {np.median(effective):.0f})",
-                  file=sys.stderr)
+        for who, key in (("the angle and spin", "spin_known_effective"),
+                         ("only the serve's distribution", "bayes_effective")):
+            effective = [getattr(r, key) for r in records[0]]
+            if effective:
+                print(f"note: the observer knowing {who} keeps at least "
+                      f"{min(effective):.0f} effective samples of {args.shape_samples} per "
+                      f"shape that keeps {MATTERS:.0%} of its posterior in flight (median over "
+                      f"serves of its fewest: "
+                      f"{np.median(effective):.0f})", file=sys.stderr)
         columns = {count: summary(serves) for count, serves in zip(args.particles, records)}
         first = args.particles[0]
         cameras = ", ".join(f"{c.name} (noise {c.noise_stddev:g})" for c in world.cameras)
