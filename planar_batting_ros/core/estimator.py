@@ -496,24 +496,11 @@ class ParticleFilter:
         """(S, 2, 2) each shape's weighted covariance of its members' (angle, spin), the angle
         as offsets about the shape's circular mean modulo its symmetry period (none for the
         disk, whose angle nothing sees); zeros for a shape without weight."""
-        p, count = self.particles, self.shape_count
-        period = self.shapes.symmetry_period[p.shape]
+        period = self.shapes.symmetry_period
         folds = np.where(period > 0, 2 * math.pi / np.where(period > 0, period, 1.0), 0.0)
-        turn = np.exp(1j * folds * p.angle)
-        total = np.bincount(p.shape, weights, count)
-        share = weights / np.where(total > 0, total, 1.0)[p.shape]
-        centre = np.angle(np.bincount(p.shape, share * turn.real, count)
-                          + 1j * np.bincount(p.shape, share * turn.imag, count))
-        angle = np.angle(turn * np.exp(-1j * centre[p.shape])) / np.where(folds > 0, folds, 1.0)
-        own = np.stack([angle, p.angular_velocity])
-        offsets = own - np.stack([np.bincount(p.shape, share * row, count) for row in own])[
-            :, p.shape]
-        kernels = np.empty((count, 2, 2))
-        for i in range(2):
-            for j in range(i, 2):
-                kernels[:, i, j] = kernels[:, j, i] = np.bincount(
-                    p.shape, share * offsets[i] * offsets[j], count)
-        return kernels
+        p = self.particles
+        return _member_kernels(np.ascontiguousarray(weights, dtype=float), p.angle,
+                               p.angular_velocity, p.shape.astype(np.intp), folds)
 
     # -- drawing hypotheses -----------------------------------------------------------------
 
@@ -744,6 +731,53 @@ def ray_depths_in_box(camera: CameraConfig, u: np.ndarray, box):
         t_high = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
         low, high = np.maximum(low, t_low), np.minimum(high, t_high)
     return low, high
+
+
+@njit(cache=True)
+def _member_kernels(weights, angle, angular_velocity, shape, folds):
+    """:meth:`ParticleFilter._own_kernels`, compiled: as numpy passes (complex exponentials,
+    a bincount per moment) it took 2 ms of a resampling at N = 20,000. Angles are offsets
+    ``wrap(folds * angle - centre) / folds`` about each shape's circular mean (``folds`` = 2 pi
+    / period, 0 for the disk, whose offsets are 0); two passes about the mean, so a
+    collapsed shape keeps its digits."""
+    count = len(folds)
+    total, cosine, sine = np.zeros(count), np.zeros(count), np.zeros(count)
+    for i in range(len(weights)):
+        k = shape[i]
+        total[k] += weights[i]
+        cosine[k] += weights[i] * math.cos(folds[k] * angle[i])
+        sine[k] += weights[i] * math.sin(folds[k] * angle[i])
+    centre = np.arctan2(sine, cosine)
+    offsets = np.empty(len(weights))
+    mean = np.zeros((count, 2))
+    for i in range(len(weights)):
+        k = shape[i]
+        offsets[i] = _angle_offset(angle[i], folds[k], centre[k])
+        if total[k] > 0:
+            share = weights[i] / total[k]
+            mean[k, 0] += share * offsets[i]
+            mean[k, 1] += share * angular_velocity[i]
+    kernels = np.zeros((count, 2, 2))
+    for i in range(len(weights)):
+        k = shape[i]
+        if total[k] > 0:
+            share = weights[i] / total[k]
+            a = offsets[i] - mean[k, 0]
+            b = angular_velocity[i] - mean[k, 1]
+            kernels[k, 0, 0] += share * a * a
+            kernels[k, 0, 1] += share * a * b
+            kernels[k, 1, 1] += share * b * b
+    for k in range(count):
+        kernels[k, 1, 0] = kernels[k, 0, 1]
+    return kernels
+
+
+@njit(cache=True, inline="always")
+def _angle_offset(angle, folds, centre):
+    if folds == 0.0:
+        return 0.0
+    turned = folds * angle - centre
+    return (turned - 2.0 * math.pi * math.floor((turned + math.pi) / (2.0 * math.pi))) / folds
 
 
 @njit(cache=True)

@@ -6,8 +6,9 @@ narrow phase of :mod:`~planar_batting_ros.core.contact_geometry`, ballistic flig
 the end-of-step projection of :mod:`~planar_batting_ros.core.projection`), the bat's bounds
 (:mod:`~planar_batting_ros.core.bat`), the support function and point distance
 (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the crossing of two cameras'
-rays and the filter's tempering (:mod:`~planar_batting_ros.core.estimator`), the particle
-set's moments (:mod:`~planar_batting_ros.core.moments`) and covariance
+rays, the filter's tempering and its members' kernels
+(:mod:`~planar_batting_ros.core.estimator`), the particle set's moments
+(:mod:`~planar_batting_ros.core.moments`) and covariance
 (:mod:`~planar_batting_ros.core.roughening`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
 real-time node must not pay that at the first contact, so nodes call :func:`compile_kernels` at
@@ -23,7 +24,7 @@ import numpy as np
 from planar_batting_ros.core import camera
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.estimator import _tempering_search, cross_rays
+from planar_batting_ros.core.estimator import _member_kernels, _tempering_search, cross_rays
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.roughening import weighted_state_covariance
@@ -63,6 +64,8 @@ def compile_kernels() -> None:
     camera.log_likelihood(on_screen, *camera.project(shapes, state, side), side)
     cross_rays(config.cameras[0], np.zeros(1), config.cameras[-1], np.zeros(1))
     _tempering_search(np.zeros(2), np.zeros(2), 1, 1.0, 1.0, 1, 0.05)
+    _member_kernels(np.full(len(state), 1.0 / len(state)), state.angle, state.angular_velocity,
+                    state.shape.astype(np.intp), np.ones(len(shapes)))
     weighted_state_covariance(state, np.full(len(state), 1.0 / len(state)))
     weighted_moments(np.full(len(state), 1.0 / len(state)), state.position, state.angle,
                      state.velocity, state.angular_velocity, state.shape, len(shapes))

@@ -22,6 +22,7 @@ from planar_batting_ros.core.estimator import (
     SILHOUETTE_OFFSET,
     EstimatorConfig,
     ParticleFilter,
+    _member_kernels,
     _pair_members,
     gaussian_entropy,
     on_ray,
@@ -567,6 +568,44 @@ def test_each_shape_is_roughened_with_its_own_angular_spread():
         spread = float(np.std(offset * period / (2 * math.pi)))
         assert spread < 0.02, (SHAPES.names[shape], spread)
         assert float(np.std(members.angular_velocity)) < 0.02, SHAPES.names[shape]
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), poses=st.integers(1, 60), centre=st.floats(-4.0, 4.0),
+       spread=st.floats(1e-4, 3.0), sharpness=st.floats(1.0, 20.0))
+def test_each_shapes_member_kernel_is_its_members_weighted_covariance(seed, poses, centre,
+                                                                       spread, sharpness):
+    """The roughening kernel of each shape's members is the weighted covariance of their
+    (angle, spin), the angle taken about the shape's circular mean modulo its symmetry period
+    (the disk's, which no camera sees, not at all): a set straddling +-pi, or an ellipse's
+    members at phi and phi + pi, is a narrow one. Compared with the circular statistics written
+    out per shape."""
+    rng = np.random.default_rng(seed)
+    count = len(SHAPES)
+    shape = np.tile(np.arange(count), poses)
+    angle = rng.normal(centre, spread, len(shape)) + np.pi * rng.integers(0, 2, len(shape))
+    spin = rng.normal(0.0, spread, len(shape))
+    weights = rng.exponential(size=len(shape)) ** sharpness
+    weights[rng.random(len(shape)) < 0.3] = 0.0
+    assume(weights.sum() > 0)
+    weights /= weights.sum()
+    period = SHAPES.symmetry_period
+    folds = np.where(period > 0, 2 * np.pi / np.where(period > 0, period, 1.0), 0.0)
+    kernels = _member_kernels(weights, angle, spin, shape.astype(np.intp), folds)
+    for k in range(count):
+        mine, w = shape == k, weights[shape == k]
+        if w.sum() == 0:
+            assert np.all(kernels[k] == 0)
+            continue
+        w = w / w.sum()
+        if folds[k] == 0:
+            offsets = np.zeros(int(mine.sum()))
+        else:
+            mean_turn = np.angle(np.sum(w * np.exp(1j * folds[k] * angle[mine])))
+            offsets = np.angle(np.exp(1j * (folds[k] * angle[mine] - mean_turn))) / folds[k]
+        expected = np.cov(np.stack([offsets, spin[mine]]), aweights=w, bias=True)
+        assert np.allclose(kernels[k], expected, rtol=1e-9, atol=1e-15), (k, kernels[k],
+                                                                         expected)
 
 
 @settings(max_examples=10, deadline=None)
