@@ -99,8 +99,8 @@ OBSERVER_SPACING = 0.2  # [m per screen unit]
 OBSERVER_POINTS = 250_000
 LOCAL_HALF_WIDTH = 0.1  # [m]
 EDGE_WEIGHT = 1e-6
-# Monte Carlo samples per shape of the observers knowing the serve's state and knowing its
-# angle and spin (--shape-samples).
+# Monte Carlo samples per shape of the shape observers knowing the serve's state, its angle
+# and spin, or only its distribution (--shape-samples).
 # In flight its samples are all alike and its posterior exact; after a bounce seen by cameras
 # of noise 0.01 the readings pin the impact noise far inside its spread, and the evidence is
 # carried by the few samples nearest the truth: on seed 0's first serve (a disk), 3 s after its
@@ -331,27 +331,22 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
         Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
         run.bat_history, rng, samples=samples)
     flying = window[reach]  # the impact-free flight's frames, leading the reached ones
-    spin_known, effective = shape_posterior_knowing_the_spin(
-        Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
-        run.bat_history, int(np.count_nonzero(flying)), spin_rng, samples=samples)
-    bayes, bayes_effective = shape_posterior_knowing_the_serves(
-        Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
-        run.bat_history, int(np.count_nonzero(flying)), bayes_rng, samples=samples)
-    seen = {"pose_known_time": _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED),
-            "spin_known_time": _first(elapsed[reach][flying],
-                                      spin_known[flying, shape] >= IDENTIFIED),
-            "spin_known_window_top": _at(elapsed[reach], spin_known.max(axis=1), SHAPE_WINDOW),
-            "spin_known_effective": _fewest_that_matter(effective, spin_known, flying),
-            "bayes_time": _first(elapsed[reach][flying], bayes[flying, shape] >= IDENTIFIED),
-            "bayes_window_top": _at(elapsed[reach], bayes.max(axis=1), SHAPE_WINDOW),
-            "bayes_window_true": _at(elapsed[reach], bayes[:, shape], SHAPE_WINDOW),
-            "bayes_effective": _fewest_that_matter(bayes_effective, bayes, flying),
-            "start_known_time": math.nan, "start_known_claim": None,
-            "start_known_score": math.nan,
-            "window_top": _at(elapsed[reach], posterior.max(axis=1), SHAPE_WINDOW),
-            "scores": np.array([_at(elapsed[reach], shape_scores(posterior[:, shape],
-                                                                 posterior.shape[1]), t)
-                                for t in SCORE_TIMES])}
+    seen = {"pose_known_time": _first(elapsed[window], pose_known[:, shape] >= IDENTIFIED)}
+    for name, observer, observer_rng in (("spin_known", shape_posterior_knowing_the_spin,
+                                          spin_rng),
+                                         ("bayes", shape_posterior_knowing_the_serves,
+                                          bayes_rng)):
+        inferred, effective = observer(
+            Simulator(world, shapes), world, frames[0].truth, frames[0].time, times, reached,
+            run.bat_history, int(np.count_nonzero(flying)), observer_rng, samples=samples)
+        seen.update(_flight_observer_figures(name, inferred, effective, shape,
+                                             elapsed[reach], flying))
+    seen |= {"start_known_time": math.nan, "start_known_claim": None,
+             "start_known_score": math.nan,
+             "window_top": _at(elapsed[reach], posterior.max(axis=1), SHAPE_WINDOW),
+             "scores": np.array([_at(elapsed[reach], shape_scores(posterior[:, shape],
+                                                                  posterior.shape[1]), t)
+                                 for t in SCORE_TIMES])}
     if first_impact + BOUNCE_WINDOW <= min(OBSERVER_HORIZON, elapsed[-1]) + 1e-9:
         bounce = elapsed[reach] <= first_impact + BOUNCE_WINDOW
         seen["start_known_time"] = _first(elapsed[reach][bounce],
@@ -362,15 +357,22 @@ def _shape_observers(run: Run, frames: list, elapsed: np.ndarray, shape: int,
     return seen
 
 
-def _fewest_that_matter(effective: np.ndarray, posterior: np.ndarray,
-                        flying: np.ndarray) -> float:
-    """The fewest effective draws of the shapes left with MATTERS or more of an observer's
-    ``posterior`` (F, S) at the end of the impact-free flight (frames ``flying``): a shape the
-    readings rule out bends the likelihood away from its fit, and its few count for
-    nothing."""
+def _flight_observer_figures(name: str, posterior: np.ndarray, effective: np.ndarray,
+                             shape: int, elapsed: np.ndarray, flying: np.ndarray) -> dict:
+    """The figures of an observer that infers the flight, ``posterior`` (F, S) at the frames
+    ``elapsed`` after the serve, ``flying`` those of the impact-free flight: when it identifies
+    the shape in that flight, its top and true-shape posterior SHAPE_WINDOW after the serve,
+    and the fewest effective draws of the shapes left with MATTERS or more of its posterior
+    at the flight's end (a shape the readings rule out bends the likelihood away from its
+    fit, and its few count for nothing); keyed ``name`` + ``_time``, ``_window_top``,
+    ``_window_true``, ``_effective``."""
     end = max(int(np.count_nonzero(flying)) - 1, 0)
     matters = posterior[end] >= MATTERS
-    return float(effective[matters].min()) if matters.any() else math.nan
+    return {f"{name}_time": _first(elapsed[flying], posterior[flying, shape] >= IDENTIFIED),
+            f"{name}_window_top": _at(elapsed, posterior.max(axis=1), SHAPE_WINDOW),
+            f"{name}_window_true": _at(elapsed, posterior[:, shape], SHAPE_WINDOW),
+            f"{name}_effective": (float(effective[matters].min()) if matters.any()
+                                  else math.nan)}
 
 
 def observer_spacing(world: WorldConfig) -> float:
@@ -800,8 +802,8 @@ def parse_args(argv):
                              "a serve; its bounds print n/a)")
     parser.add_argument("--shape-samples", type=int, default=SHAPE_OBSERVER_SAMPLES,
                         help="Monte Carlo samples per shape of the shape observers knowing "
-                             "the serve's state and its angle and spin (default "
-                             f"{SHAPE_OBSERVER_SAMPLES})")
+                             "the serve's state, its angle and spin, or only its distribution "
+                             f"(default {SHAPE_OBSERVER_SAMPLES})")
     parser.add_argument("--jobs", type=int, default=1,
                         help="worker processes, one trial each at a time (default 1)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -57,6 +57,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 from scipy.signal import fftconvolve
+from scipy.special import logsumexp
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.camera import CameraReading
@@ -439,8 +440,7 @@ def _flight_draws(simulator: Simulator, world: WorldConfig, start: np.ndarray, s
         if angle is not None:
             drawn[:, angle] = _wrapped(drawn[:, angle])
         log_q = _mixture_log_density(drawn, [centre for centre, _ in modes], factors, angle)
-        top = log_q.max(axis=0)
-        log_mixture = top + np.log(np.exp(log_q - top).mean(axis=0))
+        log_mixture = logsumexp(log_q, axis=0) - math.log(len(modes))
         log_prior = -log_mixture - math.log(samples)
         if spin is not None:
             log_prior[np.abs(drawn[:, spin]) > world.serve.spin_range] = -math.inf
@@ -473,9 +473,7 @@ def _mixture_log_density(drawn: np.ndarray, centres: list, factors: list,
                 offset[:, angle] += 2.0 * math.pi * turn
             z = offset @ inverse.T
             per_turn.append(-0.5 * np.sum(z * z, axis=1) - log_norm)
-        per_turn = np.array(per_turn)
-        top = per_turn.max(axis=0)
-        densities.append(top + np.log(np.exp(per_turn - top).sum(axis=0)))
+        densities.append(logsumexp(per_turn, axis=0))
     return np.array(densities)
 
 
