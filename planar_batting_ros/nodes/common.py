@@ -16,6 +16,7 @@ counted and dropped, and the node carries on.
 
 from __future__ import annotations
 
+import faulthandler
 import sys
 from pathlib import Path
 
@@ -40,6 +41,9 @@ CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE)
 
 PACKAGE = "planar_batting_ros"
+#: [s] the middleware's share of a node's shut-down (destroying the node, shutting rclpy down,
+#: the interpreter's exit) after the node's own ``close``.
+TEARDOWN_GRACE = 5.0
 
 
 class TolerantPublisher:
@@ -213,6 +217,12 @@ def run(node_class, args=None) -> None:
 
     A :class:`PlanarBattingError` at start-up (a bad parameter, an unreadable config file)
     prints one line naming the node and the culprit and exits with status 2.
+
+    Once the node's own ``close`` is done (its logs closed, its summary printed), what is left is
+    the middleware's teardown, which has hung in DDS before (world_sim, once in CI, after a peer
+    had been killed with SIGKILL). It gets :data:`TEARDOWN_GRACE`; past that the process writes
+    every thread's stack to stderr ("Timeout" and the frames) and exits with status 1, so a hang
+    says where it is and a Ctrl-C never waits on it.
     """
     rclpy.init(args=args)
     node = None
@@ -229,9 +239,11 @@ def run(node_class, args=None) -> None:
         if not _is_the_interrupt(error):
             raise
     finally:
+        if node is not None and hasattr(node, "close"):
+            node.close()
+        # Never cancelled: it also covers the interpreter's exit, and dies with the process.
+        faulthandler.dump_traceback_later(TEARDOWN_GRACE, exit=True, file=sys.stderr)
         if node is not None:
-            if hasattr(node, "close"):
-                node.close()
             node.destroy_node()
         rclpy.try_shutdown()
 
