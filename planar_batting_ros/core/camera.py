@@ -201,23 +201,30 @@ def _project_many(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, po
 @njit(cache=True, inline="always")
 def _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position, angle,
                  shape, iterations, i, u_low, u_high, in_front):
+    u_low[i], u_high[i], in_front[i] = image_of(
+        h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, position[i, 0],
+        position[i, 1], angle[i], shape[i], iterations)
+
+
+@njit(cache=True, inline="always")
+def image_of(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, x, y, phi, k,
+             iterations):
+    """(u_low, u_high, in_front) of one body of shape ``k`` at (x, y, phi), for compiled
+    callers (the arguments after ``radius`` are :func:`_camera_pose`'s)."""
     # The body in the camera's frame: x along the optical axis, y along the screen axis (the
     # axis turned +90 degrees); its angle relative to the axis. The rest is the +x camera's.
-    dx, dy = position[i, 0] - cx, position[i, 1] - cy
+    dx, dy = x - cx, y - cy
     rx, ry = ax * dx + ay * dy, ax * dy - ay * dx
-    k = shape[i]
     r = radius[k]
-    in_front[i] = rx > r
-    if not in_front[i]:
-        u_low[i] = u_high[i] = np.nan
-        return
+    if not rx > r:
+        return np.nan, np.nan, False
     rho = math.hypot(rx, ry)
     ratio = r / rho
     # Body-frame directions of the tangents' outward normals, less delta: the upper
     # tangent's (+) and the lower's (-). The two searches are stepped together: they are
     # independent chains of dependent evaluations, which the processor then overlaps
     # (a fifth faster than one after the other).
-    bearing = math.atan2(ry, rx) - (angle[i] - axis)
+    bearing = math.atan2(ry, rx) - (phi - axis)
     upper, lower = bearing + 0.5 * math.pi, bearing - 0.5 * math.pi
     start, cos_start = math.asin(ratio), math.sqrt(1.0 - ratio * ratio)
     du, su, cu = start, ratio, cos_start
@@ -227,10 +234,11 @@ def _project_one(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis, focal, pos
                                   0.0, start)
         dl, sl, cl = _newton_step(h_flat, dh_flat, step, k, lower, -1.0, rho, dl, sl, cl,
                                   -start, 0.0)
-    u_high[i] = _screen_coordinate(h_flat, dh_flat, step, k, upper, 1.0, rho, rx, ry, du,
-                                   su, cu, focal)
-    u_low[i] = _screen_coordinate(h_flat, dh_flat, step, k, lower, -1.0, rho, rx, ry, dl,
-                                  sl, cl, focal)
+    u_high = _screen_coordinate(h_flat, dh_flat, step, k, upper, 1.0, rho, rx, ry, du, su, cu,
+                                focal)
+    u_low = _screen_coordinate(h_flat, dh_flat, step, k, lower, -1.0, rho, rx, ry, dl, sl, cl,
+                               focal)
+    return u_low, u_high, True
 
 
 @njit(cache=True, inline="always")
