@@ -336,12 +336,15 @@ class Simulator:
 
     def step_through(self, state: BodyState, track, start: float, end: float,
                      max_step: float, rng: np.random.Generator | None = None,
-                     noise_stddev: float | None = None) -> None:
+                     noise_stddev: float | None = None) -> np.ndarray:
         """Advance every body from ``start`` to ``end`` [s] in place, in equal steps of at most
         ``max_step``, with the bat's motion over each step from ``track`` (anything with
-        ``motion(t0, t1) -> BatMotion``, e.g. a JointTrack); nothing when ``end <= start``."""
+        ``motion(t0, t1) -> BatMotion``, e.g. a JointTrack); nothing when ``end <= start``.
+        Returns (N,) bool: the bodies that had an impact on the way."""
+        struck = np.zeros(len(state), dtype=bool)
         if end <= start:
-            return
+            return struck
         edges = np.linspace(start, end, max(1, math.ceil((end - start) / max_step - 1e-9)) + 1)
         for t0, t1 in zip(edges[:-1], edges[1:]):
-            self.step(state, track.motion(t0, t1), rng, noise_stddev)
+            struck[self.step(state, track.motion(t0, t1), rng, noise_stddev).impacts.body] = True
+        return struck
