@@ -21,4 +21,5 @@ estimator:
     prior_spin: 2.0
     max_prediction_step: 0.02
     tempering_stages: 4
+    move_budget: 10000
     random_seed: -1

@@ -61,6 +61,12 @@ the members part, as their outlines touch differently. One update,
      and phi + pi) threw every shape's angle by radians at each resampling, and shapes whose
      angle matters lost to the disk (the filter named the disk for an ellipse in flight, with
      any number of particles, while the ellipse at the true pose was 25 nats ahead);
+   - *moving* (:mod:`~planar_batting_ros.core.resample_move`): each roughened member keeps its
+     jittered angle and spin with the Metropolis-Hastings probability of the last frames'
+     readings, weighed on the member flown back to each frame, and otherwise goes back to the
+     angle and spin it was drawn with. The jitter is process noise the flight does not have,
+     and without the move a wrong outline followed the silhouettes along an angle track no
+     flight has;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -92,6 +98,12 @@ from planar_batting_ros.core.config import CameraConfig, WorldConfig, require
 from planar_batting_ros.core.joint_track import JointTrack, TracksPerBody
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resample_move import (
+    MOVED_SHAPE_SHARE,
+    FrameWindow,
+    log_likelihood_change,
+    moved_frames,
+)
 from planar_batting_ros.core.resampling import SCHEMES
 from planar_batting_ros.core.roughening import DIMENSIONS, roughen, weighted_state_covariance
 from planar_batting_ros.core.sampling import MAX_REDRAWS
@@ -163,6 +175,8 @@ PARAMETERS = {
     "max_prediction_step": ("longest physics step of the prediction [s]", 1e-3, 0.1),
     "tempering_stages": ("most steps a sharp frame's likelihood is applied in (1: at once)",
                          1, 20),
+    "move_budget": ("member-frames the move step after a resampling may weigh (0: no move)",
+                    0, 10_000_000),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
 
@@ -196,6 +210,9 @@ class EstimatorConfig:
     # frame's likelihood is narrower than the spacing of a few hundred hypotheses, and applied
     # at once it collapsed small sets onto one pose, off the truth and sure of it.
     tempering_stages: int = 4
+    # The move step after each resampling (:mod:`~planar_batting_ros.core.resample_move`):
+    # with some 3 shapes in play, all 10 frames of its window at N = 2,000 and one at 20,000.
+    move_budget: int = 10_000
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
@@ -296,7 +313,7 @@ class ParticleFilter:
         # crossed the drain moving down, and gravity keeps it so): a jitter of its velocity let
         # it fly up under a wall's open end and back onto the table beyond the wall.
         self._walls_box = world.table_box()
-        self.particles: BodyState | None = None
+        self._particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None
         self.rejected_count = 0
@@ -304,22 +321,39 @@ class ParticleFilter:
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
         self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
+        self._window = FrameWindow(self.cameras)
+        self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
 
     # -- lifecycle --------------------------------------------------------------------------
 
     def initialize(self, stamp: float, bat_angle: float) -> None:
         """Pose hypotheses uniform over the table's free space (every shape fitting there),
         each with every shape, bounded velocities."""
-        self.particles = self._draw_hypotheses(self.pose_count, bat_angle, self._uniform_poses)
+        self._particles = self._draw_hypotheses(self.pose_count, bat_angle,
+                                                self._uniform_poses)
         n = len(self.particles)
         self.log_weights = np.full(n, -math.log(n))
         self.time = stamp
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
+        self._window.clear()
+        self._flying_since = np.full(n, stamp)
 
     @property
     def weights(self) -> np.ndarray:
         return np.exp(self.log_weights)
+
+    @property
+    def particles(self) -> BodyState | None:
+        return self._particles
+
+    @particles.setter
+    def particles(self, particles: BodyState) -> None:
+        """A set put in from outside (a look-ahead's copy, a test's) has no past here: the
+        move step weighs none of the frames before it."""
+        self._particles = particles
+        self._window.clear()
+        self._flying_since = np.full(len(particles), -np.inf)
 
     # -- one update -------------------------------------------------------------------------
 
@@ -351,6 +385,8 @@ class ParticleFilter:
             return self._summarise(stamp, measured=False)
         self.frames += 1
         self._track.add(stamp, self._central_crossing(readings))
+        self._window.add(stamp, [readings[k] if k in valid else None
+                                 for k in range(len(self.cameras))])
         # Log weights are kept normalised, so exp(log w + log p_k) sums to camera k's mean
         # likelihood of its reading under the set, which recovery follows.
         fused = np.zeros(len(self.particles))
@@ -376,7 +412,7 @@ class ParticleFilter:
         pose_weights = self._pose_weights(weights)
         if injected or 1.0 / np.sum(pose_weights ** 2) < (
                 self.config.resample_threshold * self.pose_count):
-            self._resample_set(pose_weights, injected, readings, bat_angle)
+            self._resample_set(pose_weights, injected, readings, bat_angle, 1.0)
             belief.resampled, belief.injected = True, injected * self.shape_count
         return belief
 
@@ -391,9 +427,9 @@ class ParticleFilter:
                 break
             self.log_weights += step * fused
             self.log_weights -= _log_sum_exp(self.log_weights)
-            self._resample_set(self._pose_weights(np.exp(self.log_weights)), 0, readings,
-                               bat_angle)
             remaining -= step
+            self._resample_set(self._pose_weights(np.exp(self.log_weights)), 0, readings,
+                               bat_angle, 1.0 - remaining)
             fused = sum(self._log_likelihood(k, readings[k]) for k in valid)
         posterior = self.log_weights + remaining * fused
         self.log_weights = posterior - _log_sum_exp(posterior)
@@ -410,10 +446,16 @@ class ParticleFilter:
                                  TEMPERING_BISECTIONS, MIN_TEMPERING_STEP)
 
     def _predict(self, stamp: float, track: JointTrack) -> None:
-        self.simulator.step_through(self.particles, track, self.time, stamp,
-                                    self.config.max_prediction_step, self.rng,
-                                    self.config.process_noise_stddev)
+        struck = self.simulator.step_through(self.particles, track, self.time, stamp,
+                                             self.config.max_prediction_step, self.rng,
+                                             self.config.process_noise_stddev)
+        self.note_impacts(stamp, struck)
         self.time = max(self.time, stamp)
+
+    def note_impacts(self, stamp: float, struck: np.ndarray) -> None:
+        """``struck`` (N,) bool: the particles that had an impact on the way to ``stamp``
+        (the move step's flight back starts there)."""
+        self._flying_since[struck] = stamp
 
     def _valid(self, camera: int, reading: CameraReading) -> bool:
         w = self.cameras[camera].screen_half_width
@@ -454,10 +496,12 @@ class ParticleFilter:
 
     # -- resampling, roughening, recovery ---------------------------------------------------
 
-    def _resample_set(self, pose_weights, injected: int, readings, bat_angle: float) -> None:
+    def _resample_set(self, pose_weights, injected: int, readings, bat_angle: float,
+                      applied: float) -> None:
         """Draw the hypotheses' shared centres of mass by the hypotheses' total weights and
         each shape's angles and spins by that shape's members' own weights, every member then
-        weighing its shape's posterior; roughen them; replace ``injected`` hypotheses by fresh
+        weighing its shape's posterior; roughen them and move them (``applied``: the exponent
+        of this frame's likelihood in the weights); replace ``injected`` hypotheses by fresh
         ones from the readings."""
         g, s = self.pose_count, self.shape_count
         chosen = self._resample(pose_weights / pose_weights.sum(), g - injected, self.rng)
@@ -466,6 +510,7 @@ class ParticleFilter:
         covariance = weighted_state_covariance(self.particles, weights)
         own = self._own_kernels(weights)[self.particles.shape[:s]]
         kept = self.particles.take(rows)
+        flying_since = self._flying_since[rows]
         members = self.log_weights.reshape(g, s)
         shape_log = np.array([_log_sum_exp(members[:, k]) for k in range(s)])
         for k in range(s):
@@ -473,14 +518,40 @@ class ParticleFilter:
             donors = _pair_members(chosen, drawn, g, self.rng) * s + k
             kept.angle[k::s] = self.particles.angle[donors]
             kept.angular_velocity[k::s] = self.particles.angular_velocity[donors]
+            # The member's state has both pasts: its centre's and its angle's.
+            flying_since[k::s] = np.maximum(flying_since[k::s], self._flying_since[donors])
         within = np.tile(shape_log, g - injected)
+        drawn_turn = kept.angle.copy(), kept.angular_velocity.copy()
         self._roughen(kept, covariance, own)
+        self._move(kept, drawn_turn, flying_since, np.exp(shape_log) >= MOVED_SHAPE_SHARE,
+                   applied)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)
             kept = BodyState.concatenate([kept, fresh])
             within = np.concatenate([within, np.full(injected * s, -math.log(s))])
-        self.particles = kept
+            flying_since = np.concatenate([flying_since, np.full(len(fresh), self.time)])
+        self._particles = kept
         self.log_weights = within - math.log(g)
+        self._flying_since = flying_since
+
+    def _move(self, kept: BodyState, drawn_turn, flying_since: np.ndarray, moved_shapes,
+              applied: float) -> None:
+        """The move step (:mod:`~planar_batting_ros.core.resample_move`): each roughened
+        member of the ``moved_shapes`` (S,) bool keeps its jittered angle and spin with the
+        Metropolis-Hastings probability of the window's frames, else goes back to
+        ``drawn_turn`` (angle, spin) as drawn."""
+        rows = np.flatnonzero(moved_shapes[kept.shape])
+        frames = moved_frames(self.config.move_budget, len(rows))
+        if not frames or not len(self._window) or self.config.roughening == 0:
+            return
+        change = log_likelihood_change(
+            self._window, self.shapes, self.projection_iterations,
+            self.config.likelihood_floor, self.time, applied, self.simulator.gravity, frames,
+            rows, kept.position, kept.velocity, (kept.angle, kept.angular_velocity),
+            drawn_turn, kept.shape, flying_since)
+        back = rows[np.log(self.rng.random(len(rows))) >= change]
+        kept.angle[back] = drawn_turn[0][back]
+        kept.angular_velocity[back] = drawn_turn[1][back]
 
     def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
         """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``;
@@ -880,8 +951,10 @@ def predict_together(filters: Sequence[ParticleFilter], stamp: float,
     sets = [pf.particles for pf in filters]
     counts = [len(p) for p in sets]
     together = BodyState.concatenate(sets)
-    first.simulator.step_through(together, TracksPerBody(tracks, counts), first.time, stamp,
-                                 first.config.max_prediction_step, first.rng,
-                                 first.config.process_noise_stddev)
-    for pf, moved in zip(filters, together.split(counts)):
-        pf.particles = moved
+    struck = first.simulator.step_through(together, TracksPerBody(tracks, counts), first.time,
+                                          stamp, first.config.max_prediction_step, first.rng,
+                                          first.config.process_noise_stddev)
+    for pf, moved, hit in zip(filters, together.split(counts),
+                              np.split(struck, np.cumsum(counts)[:-1])):
+        pf._particles = moved  # the same set, moved: its past goes on
+        pf.note_impacts(stamp, hit)

@@ -7,7 +7,8 @@ the end-of-step projection of :mod:`~planar_batting_ros.core.projection`), the b
 (:mod:`~planar_batting_ros.core.bat`), the support function and point distance
 (:mod:`~planar_batting_ros.core.shapes`), the camera projection, the crossing of two cameras'
 rays, the filter's tempering and its members' kernels
-(:mod:`~planar_batting_ros.core.estimator`), the particle set's moments
+(:mod:`~planar_batting_ros.core.estimator`), its move step's window likelihood
+(:mod:`~planar_batting_ros.core.resample_move`), the particle set's moments
 (:mod:`~planar_batting_ros.core.moments`) and covariance
 (:mod:`~planar_batting_ros.core.roughening`) are compiled on their first call: about 15 s from
 scratch, about 0.5 s from the cache that numba keeps next to the sources (``__pycache__``). A
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planar_batting_ros.core import camera
+from planar_batting_ros.core import camera, resample_move
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import _member_kernels, _tempering_search, cross_rays
@@ -64,6 +65,13 @@ def compile_kernels() -> None:
     camera.log_likelihood(on_screen, *camera.project(shapes, state, side), side)
     cross_rays(config.cameras[0], np.zeros(1), config.cameras[-1], np.zeros(1))
     _tempering_search(np.zeros(2), np.zeros(2), 1, 1.0, 1.0, 1, 0.05)
+    window = resample_move.FrameWindow(config.cameras)
+    window.add(0.0, [on_screen] * len(config.cameras))
+    turn = (state.angle, state.angular_velocity)
+    resample_move.log_likelihood_change(window, shapes, [0] * len(config.cameras),
+                                        camera.DEFAULT_FLOOR, 0.0, 1.0, simulator.gravity, 1,
+                                        np.arange(len(state)), state.position, state.velocity,
+                                        turn, turn, state.shape, np.zeros(len(state)))
     _member_kernels(np.full(len(state), 1.0 / len(state)), state.angle, state.angular_velocity,
                     state.shape.astype(np.intp), np.ones(len(shapes)))
     weighted_state_covariance(state, np.full(len(state), 1.0 / len(state)))

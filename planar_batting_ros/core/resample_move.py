@@ -1,0 +1,165 @@
+r"""The filter's move step: a resampled member's jittered angle and spin kept only where the
+recent frames agree (resample-move, Gilks and Berzuini; DESIGN §5).
+
+Roughening jitters each member's angle and spin after every resampling, and a sharp frame
+resamples up to four times. Flight is deterministic, so that jitter is process noise the
+object does not have: a wrong outline can follow the silhouettes frame by frame along an angle
+track no flight has, while the frames behind it, which no longer weigh anything, would have
+ruled that track out. Seed 14's re-serve (a superellipse), for one: the filter split it 50/50
+with an ellipse in flight, where the Bayes posterior named the superellipse at 1.0.
+
+The move is one Metropolis-Hastings step on each member's (angle, spin), its centre of mass
+and velocity held where roughening put them. The proposal is the jitter itself (a Gaussian
+about the member's drawn angle and spin, symmetric); the target is the member's likelihood
+of the window's frames, each frame's readings weighed on the member flown back ballistically
+to that frame's stamp:
+
+    accept (phi', omega') with probability min(1, L(phi', omega') / L(phi, omega)),
+
+    log L = sum over frames f, cameras c of  e_f log p(z_fc | pose at t_f),
+
+with ``e_f = 1`` for the frames before this one and, for this frame, the exponent of its
+likelihood applied so far (a tempered update has applied only part of it). Only readings with
+both endpoints on the screen are weighed (the compiled likelihood's case). Frames before a
+member's last impact are left out, since the flight back is ballistic.
+
+Cost: a member-frame is one image per camera for each of the two angles. The window is the
+last :data:`WINDOW_FRAMES` frames, shortened to what the filter's ``move_budget`` allows for
+the members it moves (every member of a shape with :data:`MOVED_SHAPE_SHARE` of the posterior
+or more: the others' outlines no longer explain the readings, and moving them changes nothing
+the belief shows).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from planar_batting_ros.core.camera import (
+    CameraReading,
+    _camera_pose,
+    _log_on_screen,
+    _on_screen,
+    image_of,
+    outlier_log_density,
+)
+from planar_batting_ros.core.config import CameraConfig
+from planar_batting_ros.core.flight import ballistic
+from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
+
+WINDOW_FRAMES = 10
+MOVED_SHAPE_SHARE = 0.01
+# Members from which the window's likelihood runs on all cores (see parallel_rows).
+PARALLEL_MEMBERS = 256
+
+
+class FrameWindow:
+    """The last frames' on-screen readings, as the move's kernel takes them."""
+
+    def __init__(self, cameras: tuple[CameraConfig, ...], capacity: int = WINDOW_FRAMES):
+        self.cameras = cameras
+        self.capacity = capacity
+        c = len(cameras)
+        self.poses = np.array([_camera_pose(camera) for camera in cameras], dtype=float)
+        self.sigma = np.array([camera.noise_stddev for camera in cameras], dtype=float)
+        self.stamps = np.zeros(0)
+        self.readings = np.zeros((0, c, 3))  # (a, b, outlier density q) per frame and camera
+        self.used = np.zeros((0, c), dtype=np.bool_)
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def clear(self) -> None:
+        self.stamps, self.readings, self.used = (a[:0] for a in (self.stamps, self.readings,
+                                                                 self.used))
+
+    def add(self, stamp: float, readings: list[CameraReading | None]) -> None:
+        """Append a frame (one reading or None per camera), dropping the oldest past the
+        window's capacity."""
+        row = np.zeros((1, len(self.cameras), 3))
+        used = np.zeros((1, len(self.cameras)), dtype=np.bool_)
+        for k, (camera, reading) in enumerate(zip(self.cameras, readings)):
+            if reading is not None and _on_screen(reading, camera):
+                a, b = float(reading.u_min), float(reading.u_max)
+                row[0, k] = a, b, math.exp(outlier_log_density(True, a, b, camera))
+                used[0, k] = True
+        keep = slice(-self.capacity, None)
+        self.stamps = np.append(self.stamps, stamp)[keep]
+        self.readings = np.concatenate([self.readings, row])[keep]
+        self.used = np.concatenate([self.used, used])[keep]
+
+
+def log_likelihood_change(window: FrameWindow, shapes, iterations, floor: float, now: float,
+                          exponent_now: float, gravity, frames: int, rows, position, velocity,
+                          proposed, current, shape, flying_since) -> np.ndarray:
+    """(M,) ``log L(proposed) - log L(current)`` over the last ``frames`` frames of the window
+    for the members ``rows``: ``proposed`` and ``current`` are (angle, spin) arrays over the
+    whole set, ``flying_since`` (N,) each member's last impact [s]; ``now`` the stamp of the
+    set, which is the window's last frame, weighed with ``exponent_now``."""
+    first = max(0, len(window) - frames)
+    exponent = np.ones(len(window) - first)
+    if len(exponent) and window.stamps[-1] == now:
+        exponent[-1] = exponent_now
+    return _log_likelihood_change(
+        *shapes.tables, shapes.radius, window.poses, np.asarray(iterations, dtype=np.intp),
+        window.sigma, float(floor), window.stamps[first:] - now, window.readings[first:],
+        window.used[first:], exponent, float(gravity[0]), float(gravity[1]),
+        np.ascontiguousarray(rows, dtype=np.intp), position, velocity, proposed[0], proposed[1],
+        current[0], current[1], shape.astype(np.intp), flying_since - now)
+
+
+@njit(cache=True, parallel=ROWS_IN_PARALLEL)
+def _log_likelihood_change(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor,
+                           offsets, readings, used, exponent, gx, gy, rows, position, velocity,
+                           angle_new, spin_new, angle_old, spin_old, shape, flying_since):
+    change = np.empty(len(rows))
+    if len(rows) < PARALLEL_MEMBERS:
+        for j in range(len(rows)):
+            change[j] = _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma,
+                                       floor, offsets, readings, used, exponent, gx, gy,
+                                       rows[j], position, velocity, angle_new, spin_new,
+                                       angle_old, spin_old, shape, flying_since)
+    else:
+        for j in prange(len(rows)):
+            change[j] = _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma,
+                                       floor, offsets, readings, used, exponent, gx, gy,
+                                       rows[j], position, velocity, angle_new, spin_new,
+                                       angle_old, spin_old, shape, flying_since)
+    return change
+
+
+@njit(cache=True, inline="always")
+def _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor, offsets,
+                   readings, used, exponent, gx, gy, i, position, velocity, angle_new,
+                   spin_new, angle_old, spin_old, shape, flying_since):
+    total = 0.0
+    k = shape[i]
+    for f in range(len(offsets)):
+        tau = offsets[f]
+        if tau < flying_since[i]:
+            continue  # before the member's last impact: the flight back is not ballistic
+        x, y = ballistic(position[i, 0], position[i, 1], velocity[i, 0], velocity[i, 1], gx,
+                         gy, tau)
+        for c in range(len(sigma)):
+            if not used[f, c]:
+                continue
+            cx, cy, ax, ay, axis, focal = poses[c]
+            a, b, q = readings[f, c]
+            lo, hi, front = image_of(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis,
+                                     focal, x, y, angle_new[i] + spin_new[i] * tau, k,
+                                     iterations[c])
+            gain = _log_on_screen(lo, hi, front, a, b, sigma[c], floor, q)
+            lo, hi, front = image_of(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis,
+                                     focal, x, y, angle_old[i] + spin_old[i] * tau, k,
+                                     iterations[c])
+            gain -= _log_on_screen(lo, hi, front, a, b, sigma[c], floor, q)
+            total += exponent[f] * gain
+    return total
+
+
+def moved_frames(budget: int, members: int) -> int:
+    """Frames of the window a move of ``members`` members may weigh within ``budget``
+    member-frames (at most :data:`WINDOW_FRAMES`)."""
+    return min(WINDOW_FRAMES, budget // max(members, 1))

@@ -1,0 +1,176 @@
+"""The filter's move step: the window's likelihood the long way, the Metropolis-Hastings
+choice it drives, and the impacts that cut a member's window short."""
+
+import dataclasses
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core.config import WorldConfig
+from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
+from planar_batting_ros.core.joint_track import JointTrack
+from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.resample_move import (
+    WINDOW_FRAMES,
+    FrameWindow,
+    log_likelihood_change,
+    moved_frames,
+)
+from planar_batting_ros.core.shapes import ShapeCatalog
+from planar_batting_ros.core.state import BodyState
+
+WORLD = WorldConfig()
+SHAPES = ShapeCatalog(density=WORLD.density)
+SIMULATOR = Simulator(WORLD, SHAPES)
+FRAME = 1.0 / WORLD.cameras[0].rate
+FLOOR = EstimatorConfig().likelihood_floor
+ITERATIONS = [camera_model.NEWTON_ITERATIONS] * len(WORLD.cameras)
+
+
+def flight_frames(truth: BodyState, frames: int, rng, start=1.0):
+    """A window of ``frames`` noisy readings of ``truth`` in free flight from ``start``, and
+    the truth at the last frame's stamp."""
+    window, body = FrameWindow(WORLD.cameras), truth.copy()
+    for f in range(frames):
+        if f:
+            SIMULATOR.fly(body, FRAME)
+        window.add(start + f * FRAME, [camera_model.observe(
+            *(v[0] for v in camera_model.project(SHAPES, body, camera)), camera, rng)
+            for camera in WORLD.cameras])
+    return window, body
+
+
+def window_change_the_long_way(window, members, proposed, current, now, exponent_now,
+                               flying_since, frames):
+    """Each member flown back to each frame's stamp with the simulator, each on-screen reading
+    weighed with the camera model, frame by frame."""
+    change = np.zeros(len(members))
+    for f in range(max(0, len(window) - frames), len(window)):
+        stamp = window.stamps[f]
+        weight = exponent_now if stamp == now else 1.0
+        for turn, sign in ((proposed, 1.0), (current, -1.0)):
+            bodies = members.copy()
+            bodies.angle[:], bodies.angular_velocity[:] = turn
+            SIMULATOR.fly(bodies, stamp - now)
+            for c, camera in enumerate(WORLD.cameras):
+                if not window.used[f, c]:
+                    continue
+                a, b = window.readings[f, c, :2]
+                log_l = camera_model.image_log_likelihood(
+                    SHAPES, bodies, camera, camera_model.CameraReading(True, a, b), FLOOR,
+                    ITERATIONS[c])
+                change += np.where(stamp >= flying_since, sign * weight * log_l, 0.0)
+    return change
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**16), frames=st.integers(1, WINDOW_FRAMES),
+       exponent_now=st.floats(0.05, 1.0))
+def test_the_window_likelihood_is_each_frames_likelihood_of_the_member_flown_back(
+        seed, frames, exponent_now):
+    rng = np.random.default_rng(seed)
+    truth = BodyState.from_arrays([rng.uniform(2.0, 5.0)], [rng.uniform(3.0, 6.0)],
+                                  rng.uniform(-math.pi, math.pi), [rng.uniform(-0.5, 0.5)],
+                                  [rng.uniform(-0.5, 0.5)], rng.uniform(-2, 2),
+                                  [rng.integers(len(SHAPES))])
+    window, now_truth = flight_frames(truth, WINDOW_FRAMES, rng)
+    now = float(window.stamps[-1])
+    n = 40
+    members = BodyState.from_matrix(np.tile(now_truth.as_matrix(), (n, 1)))
+    members.position += rng.normal(0, 0.01, (n, 2))
+    members.velocity += rng.normal(0, 0.02, (n, 2))
+    members.shape[:] = rng.integers(len(SHAPES), size=n)
+    current = (members.angle + rng.normal(0, 0.1, n), members.angular_velocity.copy())
+    proposed = (current[0] + rng.normal(0, 0.2, n), current[1] + rng.normal(0, 0.5, n))
+    # Some members had an impact inside the window: their earlier frames do not count.
+    flying_since = np.where(rng.random(n) < 0.3, window.stamps[rng.integers(len(window), size=n)],
+                            -np.inf)
+    rows = np.sort(rng.choice(n, size=n // 2, replace=False))
+    fast = log_likelihood_change(window, SHAPES, ITERATIONS, FLOOR, now, exponent_now,
+                                 SIMULATOR.gravity, frames, rows, members.position,
+                                 members.velocity, proposed, current, members.shape,
+                                 flying_since)
+    slow = window_change_the_long_way(window, members, proposed, current, now, exponent_now,
+                                      flying_since, frames)[rows]
+    assert np.allclose(fast, slow, rtol=1e-9, atol=1e-7), np.abs(fast - slow).max()
+
+
+def test_clipped_and_missing_readings_are_left_out_of_the_window():
+    window = FrameWindow(WORLD.cameras)
+    w = WORLD.cameras[0].screen_half_width
+    window.add(0.0, [camera_model.CameraReading(True, -w, 0.1), None])
+    window.add(0.02, [camera_model.CameraReading(True, -0.1, 0.1),
+                      camera_model.CameraReading(False, np.nan, np.nan)])
+    assert window.used.tolist() == [[False, False], [True, False]]
+    for k in range(WINDOW_FRAMES + 3):
+        window.add(0.04 + 0.02 * k, [None, None])
+    assert len(window) == WINDOW_FRAMES
+    assert moved_frames(10_000, 1_000) == 10 and moved_frames(10_000, 5_000) == 2
+    assert moved_frames(10_000, 20_000) == 0
+
+
+def test_a_move_keeps_the_jitter_the_recent_frames_agree_with():
+    """Members on the true flight but for their angle and spin, jittered about the truth's:
+    the move sends most of the far jitters back and keeps the near ones."""
+    rng = np.random.default_rng(3)
+    truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5,
+                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    pf = ParticleFilter(dataclasses.replace(EstimatorConfig(particle_count=700)), WORLD,
+                        SIMULATOR, rng)
+    track = JointTrack()
+    for k in range(400):
+        track.add(0.005 * k, 0.0, 0.0)
+    pf.initialize(0.9, 0.0)
+    body = truth.copy()
+    for f in range(WINDOW_FRAMES):
+        stamp = 1.0 + f * FRAME
+        if f:
+            SIMULATOR.fly(body, FRAME)
+        readings = [camera_model.observe(*(v[0] for v in camera_model.project(
+            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras]
+        pf.particles = BodyState.from_matrix(np.tile(body.as_matrix(), (len(pf.particles),
+                                                                        1)))
+        pf.time = stamp
+        pf._window.add(stamp, readings)  # the frames the set would have seen
+    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (700, 1)))
+    drawn = (kept.angle.copy(), kept.angular_velocity.copy())
+    kept.angle += rng.normal(0, 0.15, 700)
+    kept.angular_velocity += rng.normal(0, 1.0, 700)
+    jitter = np.hypot(kept.angle - drawn[0], 0.1 * (kept.angular_velocity - drawn[1]))
+    before = kept.copy()
+    pf._move(kept, drawn, np.full(700, -np.inf), np.ones(len(SHAPES), bool), 1.0)
+    stayed = kept.angle == before.angle
+    back = kept.angle == drawn[0]
+    assert np.all(stayed | back)
+    near, far = jitter < np.quantile(jitter, 0.25), jitter > np.quantile(jitter, 0.75)
+    assert stayed[near].mean() > 0.7 and stayed[far].mean() < 0.4, (
+        stayed[near].mean(), stayed[far].mean())
+
+    def off_the_truth(turn):  # rms angle off the truth's over the window [rad]
+        tau = -np.arange(WINDOW_FRAMES) * FRAME
+        return np.sqrt(np.mean((turn.angle[:, None] + turn.angular_velocity[:, None] * tau
+                                - (drawn[0][:, None] + drawn[1][:, None] * tau)) ** 2))
+
+    assert off_the_truth(kept) < 0.7 * off_the_truth(before)
+    assert np.array_equal(kept.position, before.position)  # the centres stay where they were
+
+
+def test_predicting_through_an_impact_marks_only_the_particles_struck():
+    pf = ParticleFilter(EstimatorConfig(particle_count=len(SHAPES) * 2), WORLD, SIMULATOR,
+                        np.random.default_rng(0))
+    track = JointTrack()
+    for k in range(400):
+        track.add(0.005 * k, 0.0, 0.0)
+    pf.initialize(0.0, 0.0)
+    left = WORLD.walls[0].start[0]
+    s = len(SHAPES)
+    # One pose flies into the left wall within the frame, the other in the open.
+    pf.particles = BodyState.from_arrays(np.r_[np.full(s, left + 0.45), np.full(s, 4.0)],
+                                         5.0, 0.0, np.r_[np.full(s, -3.0), np.full(s, 0.2)],
+                                         0.0, 0.0, np.tile(np.arange(s), 2))
+    pf.update([None] * len(WORLD.cameras), 0.1, track)
+    struck = pf._flying_since == 0.1
+    assert struck[:s].all() and not struck[s:].any()
