@@ -59,12 +59,14 @@ def _covariance(weights, position, angle, velocity, angular_velocity):
     mean = np.zeros(DIMENSIONS)
     for i in range(len(weights)):
         _state(position, angle, velocity, angular_velocity, centre, i, row)
-        mean += weights[i] * row
+        for a in range(DIMENSIONS):  # element by element: an array expression allocates
+            mean[a] += weights[i] * row[a]
     # Second pass about the mean: the one-pass formula loses the digits of a collapsed set.
     covariance = np.zeros((DIMENSIONS, DIMENSIONS))
     for i in range(len(weights)):
         _state(position, angle, velocity, angular_velocity, centre, i, row)
-        row -= mean
+        for a in range(DIMENSIONS):
+            row[a] -= mean[a]
         for a in range(DIMENSIONS):
             for b in range(a, DIMENSIONS):
                 covariance[a, b] += weights[i] * row[a] * row[b]
