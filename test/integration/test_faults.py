@@ -2,7 +2,9 @@
 
 - The estimator killed (SIGKILL) mid-run and started again: the graph tracks again (a belief's
   mean within 0.1 m of the true position within 5 s of sim time after the new estimator is
-  up), and while there is no belief the planner publishes no strike.
+  up), and while there is no belief the planner publishes no strike. Every process stops
+  cleanly, but for a node whose DDS teardown hangs (as Fast DDS's does at times after a peer
+  was killed): its watchdog must end it within 5 s, with its stacks.
 - world_sim stopped and started again (sim time jumps back to 0): the camera, the estimator,
   the planner and the bat controller start afresh: beliefs, plans and setpoints of the new run
   come within 2 s of its sim time.
@@ -10,6 +12,7 @@
 What flows, not how fast: sim time runs at a reduced real-time factor, deadlines are generous.
 """
 
+import datetime
 import math
 import signal
 import time
@@ -22,6 +25,7 @@ from sensor_msgs.msg import JointState
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.camera import segment_topic
+from planar_batting_ros.nodes.common import TEARDOWN_GRACE
 
 WORLD = WorldConfig()
 CAMERAS = [c.name for c in WORLD.cameras]
@@ -49,8 +53,8 @@ def _start_world(ros_graph, rate, readers, name="world_sim"):
 
 
 class Watch:
-    """The test's subscriptions: truth by stamp, beliefs (with the pid era they came in),
-    plans, segments."""
+    """The test's subscriptions: truth by stamp, beliefs (with the era they came in, and the
+    publisher that sent them), plans, segments."""
 
     def __init__(self, rclpy_node):
         self.spinning = rclpy_node
@@ -58,6 +62,7 @@ class Watch:
         self.truth = {}  # stamp [ns] -> ObjectState
         self.truth_stamps = []
         self.beliefs = []  # (era, Belief)
+        self.belief_sources = []  # the publisher's gid of each belief, in the same order
         self.plans = []  # (newest truth stamp when it came [s], BatPlan)
         self.plan_eras = []  # the era each plan came in
         self.segments = []
@@ -65,12 +70,15 @@ class Watch:
         self.era = 0
         node.create_subscription(JointState, "bat/joint_command", self.commands.append, DEEP)
         node.create_subscription(ObjectState, "world/object_state", self._on_truth, DEEP)
-        node.create_subscription(Belief, "estimator/belief",
-                                 lambda m: self.beliefs.append((self.era, m)), DEEP)
+        node.create_subscription(Belief, "estimator/belief", self._on_belief, DEEP)
         node.create_subscription(BatPlan, "planner/bat_plan", self._on_plan, DEEP)
         for camera in CAMERAS:
             node.create_subscription(CameraSegment, segment_topic(camera),
                                      lambda m: self.segments.append((self.era, m)), DEEP)
+
+    def _on_belief(self, msg, info):
+        self.beliefs.append((self.era, msg))
+        self.belief_sources.append(str(info["publisher_gid"]))
 
     def _on_plan(self, msg):
         self.plans.append((self.now(), msg))
@@ -100,6 +108,14 @@ class Watch:
         if truth is None or not truth.in_play:
             return None
         return math.hypot(belief.mean.x - truth.x, belief.mean.y - truth.y)
+
+
+def _teardown_hung(output):
+    """Whether a process ended by its teardown watchdog in DDS's node teardown (nodes/common.py:
+    after a peer was killed with SIGKILL, Fast DDS's teardown of a node at times never returns;
+    the watchdog ends the process 5 s on, exit status 1, with its stacks)."""
+    timeout = f"Timeout ({datetime.timedelta(seconds=round(TEARDOWN_GRACE))})!"
+    return timeout in output and "in destroy_node" in output
 
 
 def _wait_for_readers(rclpy_node, ros_graph, readers, timeout=180):
@@ -133,8 +149,9 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
     estimator = ros_graph.processes.pop("estimator")  # out of the graph: it is to die
     estimator.signal(signal.SIGKILL)
     assert estimator.popen.wait(timeout=30) == -signal.SIGKILL
-    killed_at = watch.now()
-    watch.era = 1
+    # Whose beliefs are whose goes by their publisher, not by when they came: on a loaded
+    # machine the killed estimator's last beliefs reach this process after the kill.
+    killed = set(watch.belief_sources)
     restarted = ros_graph.start_executable("estimator", _estimator_args())
     # Up once its constructor is done (its last line); the graph still lists the killed
     # process's publishers until their lease runs out.
@@ -143,23 +160,36 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
     watch.spin_until(lambda: watch.now() >= up_at + 5.5, 60 + 6.0 / rate, ros_graph)
     rclpy_node.spin_until(lambda: False, timeout=1.0)
     codes = ros_graph.stop(sigint_timeout=20)
-    assert set(codes.values()) == {0}, f"{codes}\n{ros_graph.report()}"
+    hung = [name for name, code in codes.items() if code == 1
+            and _teardown_hung(ros_graph.processes[name].output())]
+    assert all(code == 0 or name in hung for name, code in codes.items()), (
+        f"{codes}\n{ros_graph.report()}")
 
-    before = [b for era, b in watch.beliefs if era == 0]
-    after = [b for era, b in watch.beliefs if era == 1]
+    before = [b for source, (_, b) in zip(watch.belief_sources, watch.beliefs)
+              if source in killed]
+    after = [b for source, (_, b) in zip(watch.belief_sources, watch.beliefs)
+             if source not in killed]
     assert before and after, f"{len(before)} beliefs before the kill, {len(after)} after"
+    # The killed estimator's last belief, as sim time (the test's own view of sim time lags
+    # the graph's when the machine is loaded).
+    killed_at = max(conversions.to_seconds(b.header.stamp) for b in before)
     first_new = min(conversions.to_seconds(b.header.stamp) for b in after)
-    errors = [(conversions.to_seconds(b.header.stamp), watch.error(1, b)) for b in after]
+    errors = [(conversions.to_seconds(b.header.stamp), watch.error(0, b)) for b in after]
     errors = [(t, e) for t, e in errors if e is not None and t <= up_at + 5.0]
     assert errors, f"no belief of an object in play within 5 s of the restart at {up_at:.2f} s"
     best = min(e for _, e in errors)
     assert best <= 0.1, (f"the restarted estimator's beliefs until {up_at + 5.0:.2f} s: at best "
                          f"{best:.3f} m from the truth\n{ros_graph.report()}")
-    # No belief, no strike: nothing stamped between the kill and the new estimator's first
-    # belief is a strike (a plan is stamped with the belief it was decided on).
+    # No belief, no strike: nothing stamped between the killed estimator's last belief and the
+    # new one's being up is a strike (a plan is stamped with the belief it was decided on).
+    # Not up to the first new belief this process saw: the planner can have the new
+    # estimator's first beliefs before this process's subscription has matched its publisher.
+    no_estimator = min(first_new, up_at)
     gap = [p for _, p in watch.plans
-           if killed_at < conversions.to_seconds(p.header.stamp) < first_new]
-    assert not [p for p in gap if p.mode == BatPlan.MODE_STRIKE], gap
+           if killed_at < conversions.to_seconds(p.header.stamp) < no_estimator]
+    assert not [p for p in gap if p.mode == BatPlan.MODE_STRIKE], (
+        f"last belief of the killed estimator {killed_at:.3f} s, the new one up at "
+        f"{up_at:.3f} s: {gap}")
     # And the bat is held: once the last plan before the kill is done (a sinusoid's end, a
     # strike's time) and braked (1 s), every setpoint until the new belief is at rest.
     last = conversions.plan_from_message(max(
@@ -167,7 +197,7 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
         key=lambda p: conversions.to_seconds(p.header.stamp)))
     done = {"sinusoid": last.end_time, "strike": last.strike_time}.get(last.mode, last.stamp)
     held = [c for c in watch.commands
-            if done + 1.0 <= conversions.to_seconds(c.header.stamp) < first_new]
+            if done + 1.0 <= conversions.to_seconds(c.header.stamp) < no_estimator]
     assert all(abs(c.velocity[0]) < 1e-9 for c in held), [c.velocity[0] for c in held]
     assert len({c.position[0] for c in held}) <= 1
     print(f"\nkilled at {killed_at:.2f} s, up again at {up_at:.2f} s, first new belief at "
