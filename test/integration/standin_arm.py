@@ -20,6 +20,7 @@ joint states it sent.
 import bisect
 import math
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -145,6 +146,15 @@ def main():
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # A SIGINT can shut the context down while the executor takes a message; rclpy then
+        # raises from the take ("Unable to convert call argument"), at times a moment before
+        # the context reads as shut down (CI saw it once). After a shutdown it is the shutdown.
+        deadline = time.monotonic() + 1.0
+        while rclpy.ok() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.close()
