@@ -17,6 +17,7 @@ counted and dropped, and the node carries on.
 from __future__ import annotations
 
 import faulthandler
+import signal
 import sys
 from pathlib import Path
 
@@ -42,8 +43,10 @@ CLOCK_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 
 PACKAGE = "planar_batting_ros"
 #: [s] the middleware's share of a node's shut-down (destroying the node, shutting rclpy down,
-#: the interpreter's exit) after the node's own ``close``.
-TEARDOWN_GRACE = 5.0
+#: the interpreter's exit) after the node's own ``close``: as long as ``make run`` waits for a
+#: stopping node before it sends SIGTERM (run.STOP_WAITS), so that the watchdog never ends a
+#: teardown that its caller would still wait for.
+TEARDOWN_GRACE = 30.0
 
 
 class TolerantPublisher:
@@ -212,17 +215,19 @@ def _shut_down_within(seconds: float) -> bool:
     return True
 
 
-def run(node_class, args=None) -> None:
+def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     """Spin ``node_class()`` until Ctrl-C or an external shutdown; exit quietly.
 
     A :class:`PlanarBattingError` at start-up (a bad parameter, an unreadable config file)
     prints one line naming the node and the culprit and exits with status 2.
 
     Once the node's own ``close`` is done (its logs closed, its summary printed), what is left is
-    the middleware's teardown, which has hung in DDS before (world_sim, once in CI, after a peer
-    had been killed with SIGKILL). It gets :data:`TEARDOWN_GRACE`; past that the process writes
-    every thread's stack to stderr ("Timeout" and the frames) and exits with status 1, so a hang
-    says where it is and a Ctrl-C never waits on it.
+    the middleware's teardown, which has hung in DDS: in rclpy's ``destroy_node``, in world_sim
+    and the camera, once in CI and in 1 of 5 runs under load of the fault test that SIGKILLs the
+    estimator, and once in ``make run``'s Ctrl-C test with nothing killed. A SIGTERM then (its
+    caller has waited long enough) first writes every thread's stack to stderr; past
+    ``teardown_grace`` the process writes them ("Timeout" and the frames) and exits with status
+    1. Either way a hang says where it is.
     """
     rclpy.init(args=args)
     node = None
@@ -241,8 +246,10 @@ def run(node_class, args=None) -> None:
     finally:
         if node is not None and hasattr(node, "close"):
             node.close()
-        # Never cancelled: it also covers the interpreter's exit, and dies with the process.
-        faulthandler.dump_traceback_later(TEARDOWN_GRACE, exit=True, file=sys.stderr)
+        # Neither is undone: they also cover the interpreter's exit, and die with the process.
+        # The SIGTERM dump chains to rclpy's own handler.
+        faulthandler.register(signal.SIGTERM, file=sys.stderr, all_threads=True, chain=True)
+        faulthandler.dump_traceback_later(teardown_grace, exit=True, file=sys.stderr)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

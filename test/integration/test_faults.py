@@ -3,8 +3,8 @@
 - The estimator killed (SIGKILL) mid-run and started again: the graph tracks again (a belief's
   mean within 0.1 m of the true position within 5 s of sim time after the new estimator is
   up), and while there is no belief the planner publishes no strike. Every process stops
-  cleanly, but for a node whose DDS teardown hangs (as Fast DDS's does at times after a peer
-  was killed): its watchdog must end it within 5 s, with its stacks.
+  cleanly, but for a node whose DDS teardown hangs (as rclpy's destroy_node does at times
+  after a peer was killed): it must have said so with its stacks.
 - world_sim stopped and started again (sim time jumps back to 0): the camera, the estimator,
   the planner and the bat controller start afresh: beliefs, plans and setpoints of the new run
   come within 2 s of its sim time.
@@ -12,7 +12,6 @@
 What flows, not how fast: sim time runs at a reduced real-time factor, deadlines are generous.
 """
 
-import datetime
 import math
 import signal
 import time
@@ -25,7 +24,6 @@ from sensor_msgs.msg import JointState
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
 from planar_batting_ros.nodes.camera import segment_topic
-from planar_batting_ros.nodes.common import TEARDOWN_GRACE
 
 WORLD = WorldConfig()
 CAMERAS = [c.name for c in WORLD.cameras]
@@ -110,12 +108,11 @@ class Watch:
         return math.hypot(belief.mean.x - truth.x, belief.mean.y - truth.y)
 
 
-def _teardown_hung(output):
-    """Whether a process ended by its teardown watchdog in DDS's node teardown (nodes/common.py:
-    after a peer was killed with SIGKILL, Fast DDS's teardown of a node at times never returns;
-    the watchdog ends the process 5 s on, exit status 1, with its stacks)."""
-    timeout = f"Timeout ({datetime.timedelta(seconds=round(TEARDOWN_GRACE))})!"
-    return timeout in output and "in destroy_node" in output
+def _teardown_hung(code, output):
+    """Whether a process was ended while hung in DDS's node teardown (nodes/common.py: after a
+    peer was killed with SIGKILL, rclpy's destroy_node at times does not return; the process
+    writes its stacks at SIGTERM and ends by the stop's SIGKILL or its own watchdog)."""
+    return code in (1, -signal.SIGTERM, -signal.SIGKILL) and "in destroy_node" in output
 
 
 def _wait_for_readers(rclpy_node, ros_graph, readers, timeout=180):
@@ -160,8 +157,8 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
     watch.spin_until(lambda: watch.now() >= up_at + 5.5, 60 + 6.0 / rate, ros_graph)
     rclpy_node.spin_until(lambda: False, timeout=1.0)
     codes = ros_graph.stop(sigint_timeout=20)
-    hung = [name for name, code in codes.items() if code == 1
-            and _teardown_hung(ros_graph.processes[name].output())]
+    hung = [name for name, code in codes.items()
+            if _teardown_hung(code, ros_graph.processes[name].output())]
     assert all(code == 0 or name in hung for name, code in codes.items()), (
         f"{codes}\n{ros_graph.report()}")
 
