@@ -14,7 +14,10 @@ estimator could reach, :mod:`.information`):
   against the Bayes posterior, the observer who knows only the serve's distribution: its top
   posterior bounds it (a posterior >= 0.9 names its most probable shape, and no estimator's
   most probable shape is right more often than the Bayes posterior's top says, on average),
-  and how often it puts 0.9 on the true shape itself is what a calibrated filter reaches;
+  and how often it puts 0.9 on the true shape itself is what the exact posterior reaches (a
+  filter approximates that posterior; a threshold is no proper score, so a forecast coarser
+  than the posterior, pooling sure serves with unsure ones, can cross it more often and still
+  be calibrated on average, at a worse log score);
   beside them the top posteriors of observers who know more (the serve's angle and spin, its
   whole state), which bound the row more loosely; the mean log score on the true shape
   at every 0.1 s from 1 to 4 s after the serve, its worst time against the score of the one
@@ -555,8 +558,8 @@ def _trial_star(arguments):
 # a count; a target "" is a row kept for context.
 ROWS = (
     ("identified", "shape: p(true shape) >= 0.9, 3 s after the serve", "%", ">= 90 %"),
-    ("identified_calibrated", "... the Bayes posterior (the serve's distribution known, no "
-     "more): what a calibrated filter reaches", "%", ""),
+    ("identified_calibrated", "... the Bayes posterior itself (the serve's distribution "
+     "known, no more): what the posterior a filter approximates reaches", "%", ""),
     ("identified_spin_known", "... for an observer who also knows the serve's angle and spin",
      "%", ""),
     ("identified_start_known", "... for an observer who also knows where the object is",
@@ -662,7 +665,7 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
     return {
         "identified": ("at most (any estimator), the Bayes posterior's top", _mean(
             [r.bayes_window_top for r in records if not math.isnan(r.bayes_window_top)])),
-        "identified_calibrated": ("calibrated", _fraction(
+        "identified_calibrated": ("the exact posterior", _fraction(
             [r.bayes_window_true >= IDENTIFIED for r in records
              if not math.isnan(r.bayes_window_true)])),
         "identified_spin_known": ("at most", _mean(

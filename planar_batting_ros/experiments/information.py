@@ -31,8 +31,9 @@ informations, add):
   the serve's distribution (:func:`shape_posterior_knowing_the_serves`): the Bayes posterior
   itself, exact in impact-free flight as its importance draws grow, and through bounces as
   good as its particle filter of each shape. Its mean top posterior bounds how often *any*
-  estimator puts 0.9 on the true shape; how often it does so itself is what a calibrated
-  posterior reaches.
+  estimator puts 0.9 on the true shape; how often it does so itself is what the exact
+  posterior reaches (not a bound on calibrated forecasts: see
+  :func:`shape_posterior_knowing_the_serves`).
 
 The position bounds:
 
@@ -329,14 +330,17 @@ def shape_posterior_knowing_the_serves(simulator: Simulator, world: WorldConfig,
     millimetres), the bat's motion and the physics; as
     :func:`shape_posterior_knowing_the_spin` returns.
 
-    This is the Bayes posterior of the shape given the readings, the one a calibrated filter
-    would give; no estimator can know more. So the mean over serves of its largest posterior
+    This is the Bayes posterior of the shape given the readings, the one a filter
+    approximates; no estimator can know more. So the mean over serves of its largest posterior
     bounds the fraction of serves in which *any* estimator puts 0.9 on the true shape (it puts
     0.9 on at most one shape, which is the true one with at most that chance), and the
-    fraction of serves in which it puts 0.9 on the true shape is what a calibrated posterior
-    reaches. It knows less than the observer knowing the angle and spin: a shape whose
-    outline turns pays for the angles and spins the readings rule out (the Occam factor), which
-    a disk, the same at every angle, does not.
+    fraction of serves in which it puts 0.9 on the true shape is what the exact posterior
+    reaches. That fraction bounds no calibrated forecast: a threshold is no proper score, and
+    a forecast coarser than the posterior can cross it more often while its claims stay right
+    as often as they say on average (half the serves at 0.99 on a shape and half at 0.85,
+    pooled, are all at 0.92), at a worse log score. It knows less than the observer knowing
+    the angle and spin: a shape whose outline turns pays for the angles and spins the readings
+    rule out (the Occam factor), which a disk, the same at every angle, does not.
 
     Each shape's evidence integrates over all six unknowns of the flight (:func:`_flight_draws`
     about fits from ANGLE_STARTS angles), the draws then followed through the bounces.
