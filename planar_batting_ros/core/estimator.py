@@ -233,6 +233,19 @@ class EstimatorConfig:
         return self
 
 
+def plausible_motion(world: WorldConfig, shapes) -> tuple[float, float]:
+    """(speed [m/s], spin [rad/s]) the roughening's jitter carries no state past: a body that
+    fell the table's whole height and was then struck by the bat's tip at its full speed
+    (``fall + (1 + restitution) tip``), and that speed at the narrowest outline's half-width.
+    Not a bound the physics obeys (strikes in a row can pump a body faster), but far above any
+    flight a serve or a strike gives and far below what the jitter of a set that has lost the
+    object compounds to (:mod:`~planar_batting_ros.core.roughening`)."""
+    _, _, y_low, y_high = world.table_box()
+    fall = math.sqrt(2.0 * math.hypot(*world.gravity) * (y_high - y_low))
+    speed = fall + (1.0 + world.restitution) * world.bat.velocity_limit * world.bat.length
+    return speed, speed / (0.5 * float(np.min(shapes.min_width)))
+
+
 def gaussian_entropy(covariance: np.ndarray) -> float:
     """Eq. (11) corrected: entropy of a 2-D Gaussian, ``1 + log 2 pi + log det(S) / 2`` [nat]."""
     regularised = covariance + ENTROPY_EPSILON * np.eye(2)
@@ -313,6 +326,7 @@ class ParticleFilter:
         # crossed the drain moving down, and gravity keeps it so): a jitter of its velocity let
         # it fly up under a wall's open end and back onto the table beyond the wall.
         self._walls_box = world.table_box()
+        self._speed_limit, self._spin_limit = plausible_motion(world, self.shapes)
         self._particles: BodyState | None = None
         self.log_weights = np.zeros(0)  # normalised: their exponentials sum to one
         self.time: float | None = None
@@ -561,7 +575,8 @@ class ParticleFilter:
         scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
                 self.rng, group=self.shape_count, shared=SHARED_COORDINATES,
-                box=self._walls_box, own_kernels=own)
+                box=self._walls_box, own_kernels=own, speed_limit=self._speed_limit,
+                spin_limit=self._spin_limit)
 
     def _own_kernels(self, weights: np.ndarray) -> np.ndarray:
         """(S, 2, 2) each shape's weighted covariance of its members' (angle, spin), the angle

@@ -21,6 +21,14 @@ without the box its jitter threw up to two thirds of a set beyond the walls, whe
 sees it (so "not visible" fits it best), and the physics of bodies on a wall's far side took a
 planner's look-ahead 40 s.
 
+Given a speed and a spin limit, the kernel is truncated to them the same way: a jitter that
+would take a state past a limit and past its own speed or spin is not applied. Jitter
+compounds. A resampling from weights the readings leave flat (the object out of sight) and
+its jitter widen the set by ``1 + scale^2`` in variance, so the directions no camera sees
+grow at every resampling, and nothing else bounds the velocities and spins. Out of sight for
+2 s, sets of the default rig reached spins of 1e16 rad/s and speeds of thousands of m/s at a
+roughening of 1.0, and the filter failed.
+
 ``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes Silverman's
 rule for a Gaussian kernel in d = 6 dimensions, ``scale = roughening * M^(-1/(d+4))`` over M
 hypotheses.
@@ -94,7 +102,8 @@ def _factor(kernel: np.ndarray) -> np.ndarray:
 
 def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
             rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS)),
-            box=None, own_kernels=None) -> None:
+            box=None, own_kernels=None, speed_limit: float = math.inf,
+            spin_limit: float = math.inf) -> None:
     """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
 
     Parameters
@@ -117,6 +126,9 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
         instead of the set's covariance (the filter passes each shape's own spread: the disk's
         angle, which no camera can see, spreads over a full turn, and as part of the set's
         covariance it threw every other shape's angle as far at each resampling)
+    speed_limit, spin_limit : [m/s], [rad/s]; a particle whose jittered speed would exceed
+        both the limit and its speed keeps its state (as outside the box); one whose jittered
+        spin would exceed both the limit and its spin keeps its angle and spin
     """
     if not len(particles):
         return
@@ -137,6 +149,15 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
         x = particles.position[:, 0] + jitter[:, 0]
         y = particles.position[:, 1] + jitter[:, 1]
         jitter[(x < box[0]) | (x > box[1]) | (y < box[2]) | (y > box[3])] = 0.0
+    if math.isfinite(speed_limit):
+        vx, vy = particles.velocity[:, 0], particles.velocity[:, 1]
+        faster = np.hypot(vx + jitter[:, 3], vy + jitter[:, 4]) > np.maximum(
+            np.hypot(vx, vy), speed_limit)
+        jitter[faster] = 0.0
+    if math.isfinite(spin_limit):
+        spin = particles.angular_velocity
+        faster = np.abs(spin + jitter[:, 5]) > np.maximum(np.abs(spin), spin_limit)
+        jitter[faster, 2] = jitter[faster, 5] = 0.0
     particles.position += jitter[:, 0:2]
     particles.angle += jitter[:, 2]
     particles.velocity += jitter[:, 3:5]

@@ -26,6 +26,7 @@ from planar_batting_ros.core.estimator import (
     _pair_members,
     gaussian_entropy,
     on_ray,
+    plausible_motion,
 )
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
@@ -752,3 +753,35 @@ def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
         rising = (y < drain) & (pf.particles.velocity[:, 1] > 0.0)
         assert not rising.any(), f"{rising.sum()} drained hypotheses rise at {0.02 * k} s"
     assert resampled >= 10
+
+
+@pytest.mark.parametrize("roughening", [1.5, 4.0])
+def test_an_object_out_of_sight_never_runs_the_set_away_at_a_wide_roughening(roughening):
+    """Once the object is gone from view (taken off the table), recovery draws fresh
+    hypotheses and resamples at every frame, from weights the readings leave flat, and each
+    resampling's jitter widens the set by 1 + scale^2 in variance. At a roughening of 1.0 and
+    more that compounded to spins of 1e16 rad/s and speeds of thousands of m/s within 12 s,
+    and the filter failed (a math domain error in the entropy, a division by zero in the
+    physics). The jitter now stops at the plausible speed and spin."""
+    pf, track = make_filter(0, roughening=roughening), still_bat()
+    simulator = Simulator(WORLD, SHAPES)
+    body = BodyState.from_arrays([3.5], [6.0], 0.3, [0.2], [0.1], 0.5, [1])
+    speed_limit, spin_limit = plausible_motion(WORLD, SHAPES)
+    gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
+    resampled, fastest, fastest_spin = 0, 0.0, 0.0
+    for k in range(1, 250):
+        if k < 40:
+            simulator.fly(body, 0.02)
+            readings = [camera_model.observe(*(v[0] for v in camera_model.project(
+                SHAPES, body, camera)), camera, np.random.default_rng(k))
+                for camera in WORLD.cameras]
+        belief = pf.update(readings if k < 40 else gone, 0.02 * k, track)
+        resampled += bool(belief.resampled) and k >= 40
+        assert np.all(np.isfinite(belief.mean)) and math.isfinite(belief.entropy)
+        fastest = max(fastest, np.hypot(*pf.particles.velocity.T).max())
+        fastest_spin = max(fastest_spin, np.abs(pf.particles.angular_velocity).max())
+    assert resampled >= 100
+    # After a jitter the physics may still add a strike and gravity's pull; a runaway set is
+    # orders of magnitude past twice the limits.
+    assert fastest < 2.0 * speed_limit and fastest_spin < 2.0 * spin_limit, (fastest,
+                                                                               fastest_spin)

@@ -87,3 +87,38 @@ def test_the_jitter_never_carries_a_centre_off_the_table(seed):
     moved = np.any(bodies.as_matrix() != before.as_matrix(), axis=1).reshape(groups, members)
     assert np.all(moved == moved[:, :1])  # a group moves or stays as a whole
     assert 0.2 < moved[:, 0].mean() < 1.0  # the box bit, and it did not freeze the set
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_repeated_jitter_stays_within_the_speed_and_spin_limits(seed):
+    """Resampled from flat weights again and again (the object out of sight), a set widens by
+    1 + scale^2 in variance each time: 200 roughenings at a bandwidth of 1.5 multiply its spread
+    by about 1e40. With limits its speeds and spins stay below them (or below their own, where
+    they started above), its groups still share their centres, and it still moves."""
+    rng = np.random.default_rng(seed)
+    groups, members, speed_limit, spin_limit = 30, 7, 15.0, 50.0
+    n = groups * members
+    bodies = BodyState.from_arrays(
+        np.repeat(rng.uniform(0, 8, groups), members), np.repeat(rng.uniform(-4, 7, groups),
+                                                                 members),
+        rng.uniform(-3, 3, n), np.repeat(rng.normal(0, 1, groups), members),
+        np.repeat(rng.normal(0, 1, groups), members), rng.normal(0, 2, n),
+        np.tile(np.arange(members), groups))
+    bodies.velocity[:members] = 20.0  # one group already faster than the limit
+    start_speed = np.hypot(*bodies.velocity.T)
+    start_spin = np.abs(bodies.angular_velocity)
+    own = np.tile(np.eye(2), (members, 1, 1))
+    for _ in range(200):
+        covariance = weighted_state_covariance(bodies, np.full(n, 1.0 / n))
+        own = np.array([np.cov(bodies.angle[k::members], bodies.angular_velocity[k::members])
+                        for k in range(members)])
+        before = bodies.copy()
+        roughen(bodies, covariance, 1.5, np.zeros(6), rng, group=members,
+                shared=(0, 1, 3, 4), box=(-0.3, 8.5, -5.0, 8.0), own_kernels=own,
+                speed_limit=speed_limit, spin_limit=spin_limit)
+    speed = np.hypot(*bodies.velocity.T)
+    assert np.all(speed <= np.maximum(start_speed, speed_limit))
+    assert np.all(np.abs(bodies.angular_velocity) <= np.maximum(start_spin, spin_limit))
+    centres = np.c_[bodies.position, bodies.velocity].reshape(groups, members, 4)
+    assert np.all(centres == centres[:, :1])
+    assert np.any(bodies.as_matrix() != before.as_matrix())
