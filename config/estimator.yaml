@@ -9,7 +9,7 @@ estimator:
     likelihood_floor: 0.001
     resample_threshold: 0.5
     resampling: systematic
-    roughening: 2.25
+    roughening: 0.6
     roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
     recovery_slow_rate: 0.01
     recovery_fast_rate: 0.1

@@ -51,14 +51,13 @@ the members part, as their outlines touch differently. One update,
    mass that the other shapes found. Then:
 
    - *roughening* (:mod:`~planar_batting_ros.core.roughening`): Gaussian jitter shaped like the
-     set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/3)`` (see
-     :data:`ROUGHENING_EXPONENT`) and a floor per coordinate, one draw per hypothesis (its
-     members stay together): flight is deterministic, so without it the set collapses onto
-     copies of a few hypotheses and the entropy "converges" for the wrong reason. Each
-     member's angle and spin are jittered with its own shape's spread
-     (:meth:`ParticleFilter._own_kernels`), the angle taken modulo the shape's symmetry: as
-     part of the set's covariance, the angle of the disk (which no camera sees, so it spreads
-     over a full turn) and of the ellipses (equal at phi
+     set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
+     in six dimensions) and a floor per coordinate, one draw per hypothesis (its members stay
+     together): flight is deterministic, so without it the set collapses onto copies of a few
+     hypotheses and the entropy "converges" for the wrong reason. Each member's angle and spin
+     are jittered with its own shape's spread (:meth:`ParticleFilter._own_kernels`), the angle
+     taken modulo the shape's symmetry: as part of the set's covariance, the angle of the disk
+     (which no camera sees, so it spreads over a full turn) and of the ellipses (equal at phi
      and phi + pi) threw every shape's angle by radians at each resampling, and shapes whose
      angle matters lost to the disk (the filter named the disk for an ellipse in flight, with
      any number of particles, while the ellipse at the true pose was 25 nats ahead);
@@ -106,7 +105,7 @@ from planar_batting_ros.core.resample_move import (
     moved_frames,
 )
 from planar_batting_ros.core.resampling import SCHEMES
-from planar_batting_ros.core.roughening import roughen, weighted_state_covariance
+from planar_batting_ros.core.roughening import DIMENSIONS, roughen, weighted_state_covariance
 from planar_batting_ros.core.sampling import MAX_REDRAWS
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.errors import PlanarBattingError
@@ -137,13 +136,6 @@ MIN_CROSSING = 0.2
 # poor fit, never notices) has some 20.
 LOST_MISFIT = 6.0
 MISFIT_RATE = 0.2
-# The roughening's bandwidth falls as G^-ROUGHENING_EXPONENT over G pose hypotheses, not as
-# Silverman's G^(-1/10) for a density estimate in six dimensions: a small set underestimates
-# the spread of the posterior it follows, and its jitter is what keeps it as wide as its
-# errors. With Silverman's rule at N = 200 (G = 28) the 90 % ellipse held the truth in a third
-# of the frames; with 1.7 times the jitter (this rule, the same bandwidth at N = 2,000 to
-# 0.3 %), in four fifths, and every row of the estimator's issue improved (doc/estimation.md).
-ROUGHENING_EXPONENT = 1.0 / 3.0
 # What a pose hypothesis's members share: the centre of mass's position and velocity (x, y,
 # vx, vy); each shape keeps an angle and a spin of its own (roughened with its own spread).
 SHARED_COORDINATES = (0, 1, 3, 4)
@@ -170,7 +162,7 @@ PARAMETERS = {
     "process_noise_stddev": ("Eq. (6) impulse noise as process noise [N s]", 0.0, 1.0),
     "likelihood_floor": ("weight of the outlier reading model", 0.0, 0.5),
     "resample_threshold": ("resample when ESS < threshold * poses", 0.01, 1.0),
-    "roughening": ("roughening bandwidth per unit of the set's spread * poses^(-1/3)",
+    "roughening": ("roughening bandwidth per unit of the set's spread * poses^(-1/10)",
                    0.0, 10.0),
     "recovery_slow_rate": ("alpha_slow of the long-term likelihood average", 1e-6, 1.0),
     "recovery_fast_rate": ("alpha_fast of the short-term likelihood average", 1e-6, 1.0),
@@ -200,7 +192,7 @@ class EstimatorConfig:
     likelihood_floor: float = 1e-3
     resample_threshold: float = 0.5  # resample when ESS < threshold * poses
     resampling: str = "systematic"
-    roughening: float = 2.25
+    roughening: float = 0.6
     # Per-coordinate floors of the roughening jitter: x, y [m], phi [rad], vx, vy [m/s], omega.
     roughening_floor: tuple[float, ...] = (1e-3, 1e-3, 5e-3, 2e-3, 2e-3, 1e-2)
     recovery_slow_rate: float = 0.01  # alpha_slow of augmented MCL, per update
@@ -576,11 +568,11 @@ class ParticleFilter:
         kept.angular_velocity[back] = drawn_turn[1][back]
 
     def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
-        """The bandwidth ``roughening * G^-ROUGHENING_EXPONENT`` for G hypotheses;
+        """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``;
         ``own`` (S, 2, 2) the members' kernels of their angle and spin."""
         if self.config.roughening == 0:
             return
-        scale = self.config.roughening * self.pose_count ** -ROUGHENING_EXPONENT
+        scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
                 self.rng, group=self.shape_count, shared=SHARED_COORDINATES,
                 box=self._walls_box, own_kernels=own, speed_limit=self._speed_limit,

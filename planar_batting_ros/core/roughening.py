@@ -29,9 +29,9 @@ grow at every resampling, and nothing else bounds the velocities and spins. Out 
 2 s, sets of the default rig reached spins of 1e16 rad/s and speeds of thousands of m/s at a
 roughening of 1.0, and the filter failed.
 
-``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes
-``scale = roughening * M^(-1/3)`` over M hypotheses, a steeper fall than Silverman's rule for a
-Gaussian kernel in d = 6 dimensions (``M^(-1/(d+4))``; see the filter's ROUGHENING_EXPONENT).
+``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes Silverman's
+rule for a Gaussian kernel in d = 6 dimensions, ``scale = roughening * M^(-1/(d+4))`` over M
+hypotheses.
 """
 
 from __future__ import annotations

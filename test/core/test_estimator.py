@@ -683,14 +683,14 @@ def test_pairing_gives_every_drawn_member_a_pose_keeping_the_most_with_their_own
         np.minimum(np.bincount(poses, minlength=g), np.bincount(members, minlength=g)))
 
 
-def test_resampled_hypotheses_are_roughened_with_the_bandwidth_over_the_hypotheses():
+def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
     """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
-    set's weighted 6-D covariance, h = roughening * G^(-1/3) for G hypotheses. Measured on
-    equally likely hypotheses with correlated poses far below the walls' lower ends, so that
-    they only fly, in a world whose drain is deeper still (a drained hypothesis is not
-    jittered). There the side camera cannot see them and the overhead one sees them all, so
-    that "not visible" from both weighs them alike; the first frame's seeding resamples them
-    (and adds one fresh hypothesis on the table, left out)."""
+    set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's
+    rule in six dimensions). Measured on equally likely hypotheses with correlated poses far
+    below the walls' lower ends, so that they only fly, in a world whose drain is deeper still
+    (a drained hypothesis is not jittered). There the side camera cannot see them and the
+    overhead one sees them all, so that "not visible" from both weighs them alike; the first
+    frame's seeding resamples them (and adds one fresh hypothesis on the table, left out)."""
     g, s = 5000, len(SHAPES)
     deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
     config = EstimatorConfig(particle_count=g * s, initial_injection=1.0 / g)
@@ -720,7 +720,7 @@ def test_resampled_hypotheses_are_roughened_with_the_bandwidth_over_the_hypothes
     # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
     # the angle and spin, which each member draws on its own (so they do not co-vary with the
     # shared centre of mass's jitter).
-    h = pf.config.roughening * g ** (-1.0 / 3.0)
+    h = pf.config.roughening * g ** (-1.0 / 10.0)
     own, shared = [2, 5], [0, 1, 3, 4]
     expected = before.copy()
     expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
@@ -729,7 +729,7 @@ def test_resampled_hypotheses_are_roughened_with_the_bandwidth_over_the_hypothes
     target = whiten @ expected @ whiten.T
     measured = float(np.sqrt(np.mean(np.diag(relative))))
     assert abs(measured / h - 1.0) < 0.15, (
-        f"roughening bandwidth {measured:.4f} per unit of the set's spread, the filter's rule "
+        f"roughening bandwidth {measured:.4f} per unit of the set's spread, Silverman's rule "
         f"gives {h:.4f} for {g} hypotheses")
     assert np.abs(relative - h * h * target).max() < 0.5 * h * h, relative.round(4)
 
