@@ -10,6 +10,7 @@ estimator:
     resample_threshold: 0.5
     resampling: systematic
     roughening: 0.6
+    centre_roughening: 2.25
     roughening_floor: [0.001, 0.001, 0.005, 0.002, 0.002, 0.01]
     recovery_slow_rate: 0.01
     recovery_fast_rate: 0.1

@@ -51,16 +51,17 @@ the members part, as their outlines touch differently. One update,
    mass that the other shapes found. Then:
 
    - *roughening* (:mod:`~planar_batting_ros.core.roughening`): Gaussian jitter shaped like the
-     set's weighted 6-D covariance, with bandwidth ``roughening * G^(-1/10)`` (Silverman's rule
-     in six dimensions) and a floor per coordinate, one draw per hypothesis (its members stay
-     together): flight is deterministic, so without it the set collapses onto copies of a few
-     hypotheses and the entropy "converges" for the wrong reason. Each member's angle and spin
-     are jittered with its own shape's spread (:meth:`ParticleFilter._own_kernels`), the angle
-     taken modulo the shape's symmetry: as part of the set's covariance, the angle of the disk
-     (which no camera sees, so it spreads over a full turn) and of the ellipses (equal at phi
-     and phi + pi) threw every shape's angle by radians at each resampling, and shapes whose
-     angle matters lost to the disk (the filter named the disk for an ellipse in flight, with
-     any number of particles, while the ellipse at the true pose was 25 nats ahead);
+     set's weighted 6-D covariance, with bandwidths falling with the G hypotheses
+     (:meth:`ParticleFilter._roughen`) and a floor per coordinate, one draw per hypothesis (its
+     members stay together): flight is deterministic, so without it the set collapses onto
+     copies of a few hypotheses and the entropy "converges" for the wrong reason. Each member's
+     angle and spin are jittered with its own shape's spread
+     (:meth:`ParticleFilter._own_kernels`), the angle taken modulo the shape's symmetry: as part
+     of the set's covariance, the angle of the disk (which no camera sees, so it spreads over a
+     full turn) and of the ellipses (equal at phi and phi + pi) threw every shape's angle by
+     radians at each resampling, and shapes whose angle matters lost to the disk (the filter
+     named the disk for an ellipse in flight, with any number of particles, while the ellipse at
+     the true pose was 25 nats ahead);
    - *moving* (:mod:`~planar_batting_ros.core.resample_move`): each roughened member keeps its
      jittered angle and spin with the Metropolis-Hastings probability of the last frames'
      readings, weighed on the member flown back to each frame, and otherwise goes back to the
@@ -164,6 +165,8 @@ PARAMETERS = {
     "resample_threshold": ("resample when ESS < threshold * poses", 0.01, 1.0),
     "roughening": ("roughening bandwidth per unit of the set's spread * poses^(-1/10)",
                    0.0, 10.0),
+    "centre_roughening": ("least roughening bandwidth of the centres of mass and velocities "
+                          "per unit of their spread * poses^(-1/3)", 0.0, 10.0),
     "recovery_slow_rate": ("alpha_slow of the long-term likelihood average", 1e-6, 1.0),
     "recovery_fast_rate": ("alpha_fast of the short-term likelihood average", 1e-6, 1.0),
     "recovery_ratio": ("inject fresh particles when w_fast < ratio * w_slow", 0.01, 1.0),
@@ -193,6 +196,8 @@ class EstimatorConfig:
     resample_threshold: float = 0.5  # resample when ESS < threshold * poses
     resampling: str = "systematic"
     roughening: float = 0.6
+    # Equal to roughening's bandwidth at 2,000 particles, wider below (ParticleFilter._roughen).
+    centre_roughening: float = 2.25
     # Per-coordinate floors of the roughening jitter: x, y [m], phi [rad], vx, vy [m/s], omega.
     roughening_floor: tuple[float, ...] = (1e-3, 1e-3, 5e-3, 2e-3, 2e-3, 1e-2)
     recovery_slow_rate: float = 0.01  # alpha_slow of augmented MCL, per update
@@ -322,9 +327,9 @@ class ParticleFilter:
             for camera in self.cameras]
         self._resample = SCHEMES[config.resampling]
         # Roughening keeps centres of mass on the table: within the walls, under the ceiling
-        # and above the drain. A drained hypothesis is never jittered, so it only falls (it
-        # crossed the drain moving down, and gravity keeps it so): a jitter of its velocity let
-        # it fly up under a wall's open end and back onto the table beyond the wall.
+        # and above the drain. A drained hypothesis is never jittered, so once past the walls'
+        # reach it only falls: a jitter of its velocity let it fly up under a wall's open end
+        # and back onto the table beyond the wall.
         self._walls_box = world.table_box()
         self._speed_limit, self._spin_limit = plausible_motion(world, self.shapes)
         self._particles: BodyState | None = None
@@ -568,11 +573,28 @@ class ParticleFilter:
         kept.angular_velocity[back] = drawn_turn[1][back]
 
     def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
-        """Silverman's bandwidth for M hypotheses in six dimensions, times ``roughening``;
-        ``own`` (S, 2, 2) the members' kernels of their angle and spin."""
-        if self.config.roughening == 0:
+        """Jitter with Silverman's bandwidth for G hypotheses in six dimensions,
+        ``roughening * G^(-1/10)``, the shared centres of mass and velocities of small sets
+        more widely, with ``centre_roughening * G^(-1/3)`` where that is wider; ``own``
+        (S, 2, 2) the members' kernels of their angle and spin.
+
+        The two rules agree within 0.3 % at G = 285 (N = 2,000), below which the centres' is
+        the wider: 1.7 times Silverman's at N = 200. A small set is narrower than its
+        posterior. At N = 200 with Silverman's bandwidth throughout, the 90 % region of the
+        set's position covariance held the true position in a third of the frames, and 3 of 20
+        re-served objects were not found; the wider rule for the centres brought that to four
+        fifths, and every re-serve found, with Table I's passes as before. The angles and spins
+        keep Silverman's. Jittered as widely, they stayed overdispersed, since the cameras
+        barely see the spin (the disk's not at all) and the move step keeps any spin the window
+        cannot tell apart. The strikes aim by the spin, and Table I's closed-loop passes halved
+        (doc/estimation.md)."""
+        config = self.config
+        if config.roughening == config.centre_roughening == 0:
             return
-        scale = self.config.roughening * self.pose_count ** (-1.0 / (DIMENSIONS + 4))
+        g = self.pose_count
+        silverman = config.roughening * g ** (-1.0 / (DIMENSIONS + 4))
+        scale = np.full(DIMENSIONS, silverman)
+        scale[list(SHARED_COORDINATES)] = max(silverman, config.centre_roughening * g ** (-1 / 3))
         roughen(particles, covariance, scale, np.asarray(self.config.roughening_floor),
                 self.rng, group=self.shape_count, shared=SHARED_COORDINATES,
                 box=self._walls_box, own_kernels=own, speed_limit=self._speed_limit,

@@ -3,16 +3,17 @@
 Flight is deterministic, so copies made by resampling would stay copies; the jitter keeps the
 set diverse (a regularised particle filter, Musso, Oudjane and Le Gland 2001). It is drawn from
 
-    N(0, scale^2 Sigma + diag(floor^2)),
+    N(0, S Sigma S + diag(floor^2)),
 
-``Sigma`` the weighted covariance of the set's 6-D states (x, y, phi, vx, vy, omega; the angle
-as offsets about its circular mean, wrapped to a half turn either side, so that a set straddling
-+-pi is not taken for a wide one) before resampling. Shaped by the whole covariance, the jitter
-keeps the correlations a tracked flight builds up between position and velocity: jitter drawn
-per coordinate moved a particle's position without the velocity that goes with it, and with a
-sharp camera such particles were all rejected, so the set could not move to follow a posterior
-it had left (with two cameras of noise 0.01, sets collapsed 0.1-0.2 m off the truth and stayed
-there). The floors keep a collapsed set from freezing.
+``S`` the diagonal matrix of the bandwidths ``scale``, ``Sigma`` the weighted covariance of the
+set's 6-D states (x, y, phi, vx, vy, omega; the angle as offsets about its circular mean,
+wrapped to a half turn either side, so that a set straddling +-pi is not taken for a wide one)
+before resampling. Shaped by the whole covariance, the jitter keeps the correlations a tracked
+flight builds up between position and velocity: jitter drawn per coordinate moved a particle's
+position without the velocity that goes with it, and with a sharp camera such particles were all
+rejected, so the set could not move to follow a posterior it had left (with two cameras of noise
+0.01, sets collapsed 0.1-0.2 m off the truth and stayed there). The floors keep a collapsed set
+from freezing.
 
 Given a box, the kernel is truncated to it: a jitter that would carry a centre of mass out of
 the box (beyond a wall) is not applied, and the particle stays where it was, since no state
@@ -29,9 +30,9 @@ grow at every resampling, and nothing else bounds the velocities and spins. Out 
 2 s, sets of the default rig reached spins of 1e16 rad/s and speeds of thousands of m/s at a
 roughening of 1.0, and the filter failed.
 
-``scale`` is the kernel's bandwidth per unit of the set's spread; the filter takes Silverman's
-rule for a Gaussian kernel in d = 6 dimensions, ``scale = roughening * M^(-1/(d+4))`` over M
-hypotheses.
+``scale`` is the kernel's bandwidth per unit of the set's spread, one for all coordinates or
+one per coordinate. The filter's bandwidths fall with the number M of hypotheses, at two rates
+(:meth:`~planar_batting_ros.core.estimator.ParticleFilter._roughen` says why).
 """
 
 from __future__ import annotations
@@ -100,18 +101,19 @@ def _factor(kernel: np.ndarray) -> np.ndarray:
     return vectors * np.sqrt(np.maximum(values, 0.0))[..., None, :]
 
 
-def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: np.ndarray,
+def roughen(particles: BodyState, covariance: np.ndarray, scale, floor: np.ndarray,
             rng: np.random.Generator, group: int = 1, shared=tuple(range(DIMENSIONS)),
             box=None, own_kernels=None, speed_limit: float = math.inf,
             spin_limit: float = math.inf) -> None:
-    """Jitter ``particles`` in place with ``N(0, scale^2 covariance + diag(floor^2))``.
+    """Jitter ``particles`` in place with ``N(0, S covariance S + diag(floor^2))``, ``S`` the
+    diagonal of the per-coordinate bandwidths ``scale``.
 
     Parameters
     ----------
     particles : the resampled set, changed in place
     covariance : (6, 6) the set's weighted covariance before resampling
         (:func:`weighted_state_covariance`)
-    scale : bandwidth per unit of the set's spread
+    scale : bandwidth per unit of the set's spread: one number, or (6,) one per coordinate
     floor : (6,) least jitter per coordinate (x, y [m], phi [rad], vx, vy [m/s], omega [rad/s])
     rng : the source of the jitter
     group : consecutive particles sharing one draw of the coordinates ``shared`` (a pose
@@ -122,7 +124,7 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     box : (x_low, x_high, y_low, y_high) [m], or None; a particle whose jittered centre of
         mass would be outside it keeps its state (a group sharing its position, as a whole)
     own_kernels : (group, k, k) for the k coordinates not in ``shared``, or None: member j's
-        own coordinates are jittered with ``N(0, scale^2 own_kernels[j] + diag(floor^2))``
+        own coordinates are jittered with ``N(0, S own_kernels[j] S + diag(floor^2))``
         instead of the set's covariance (the filter passes each shape's own spread: the disk's
         angle, which no camera can see, spreads over a full turn, and as part of the set's
         covariance it threw every other shape's angle as far at each resampling)
@@ -132,14 +134,15 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale: float, floor: n
     """
     if not len(particles):
         return
-    factor = _factor(scale * scale * covariance + np.diag(np.square(floor)))
+    scale = np.broadcast_to(np.asarray(scale, dtype=float), (DIMENSIONS,))
+    factor = _factor(np.outer(scale, scale) * covariance + np.diag(np.square(floor)))
     jitter = np.repeat(rng.standard_normal((len(particles) // group, DIMENSIONS)) @ factor.T,
                        group, axis=0)
     own = [c for c in range(DIMENSIONS) if c not in shared]
     if group > 1 and own and own_kernels is not None:
         draws = rng.standard_normal((len(particles), len(own)))
         # One decomposition call for every member's kernel: a call costs more than a 2 x 2.
-        factors = _factor(scale * scale * np.asarray(own_kernels)
+        factors = _factor(np.outer(scale[own], scale[own]) * np.asarray(own_kernels)
                           + np.diag(np.square(floor[own])))
         for member in range(group):
             jitter[member::group, own] = draws[member::group] @ factors[member].T

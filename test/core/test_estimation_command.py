@@ -19,7 +19,7 @@ def run_command(argv) -> int:
 
 
 @pytest.mark.parametrize("setting, message", [
-    ("foo=1", "expected NAME=VALUE with NAME one of initial_frames,"),
+    ("foo=1", "expected NAME=VALUE with NAME one of centre_roughening, initial_frames,"),
     ("roughening", "expected NAME=VALUE"),
     ("roughening=-1", "roughening must be a number in [0.0, 10.0], got -1"),
     ("roughening=[1", "'[1' is not a number, word or list"),

@@ -182,8 +182,8 @@ def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
     the prior at 0.98 of it or more."""
     rng = np.random.default_rng(seed)
     g, s = 1000, len(SHAPES)
-    pf = make_filter(particle_count=g * s, seed=seed, roughening=0.0, process_noise_stddev=0.0,
-                     initial_injection=0.0)
+    pf = make_filter(particle_count=g * s, seed=seed, roughening=0.0, centre_roughening=0.0,
+                     process_noise_stddev=0.0, initial_injection=0.0)
     assert pf.config.tempering_stages > 1, "progressive correction is on by default"
     track = still_bat()
     truth = FLYING.copy()
@@ -625,7 +625,8 @@ def test_resampling_draws_each_shapes_members_by_their_own_weights(seed, contras
     rng = np.random.default_rng(seed)
     deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
     config = EstimatorConfig(particle_count=g * s, initial_injection=0.0, roughening=0.0,
-                             process_noise_stddev=0.0, tempering_stages=1)
+                             centre_roughening=0.0, process_noise_stddev=0.0,
+                             tempering_stages=1)
     pf = ParticleFilter(config, deep_drain, Simulator(deep_drain, SHAPES),
                         np.random.default_rng(seed + 1))
     pf.initialize(0.0, 0.0)
@@ -683,20 +684,20 @@ def test_pairing_gives_every_drawn_member_a_pose_keeping_the_most_with_their_own
         np.minimum(np.bincount(poses, minlength=g), np.bincount(members, minlength=g)))
 
 
-def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hypotheses():
-    """After resampling, each hypothesis is jittered by N(0, h^2 Sigma + diag(floor^2)), Sigma the
-    set's weighted 6-D covariance, h = roughening * G^(-1/10) for G hypotheses (Silverman's
-    rule in six dimensions). Measured on equally likely hypotheses with correlated poses far
-    below the walls' lower ends, so that they only fly, in a world whose drain is deeper still
-    (a drained hypothesis is not jittered). There the side camera cannot see them and the
-    overhead one sees them all, so that "not visible" from both weighs them alike; the first
-    frame's seeding resamples them (and adds one fresh hypothesis on the table, left out)."""
-    g, s = 5000, len(SHAPES)
+def _jitter_of_one_resampling(g: int, seed: int):
+    """(Sigma, J): the 6-D covariance of G equally likely hypotheses with correlated poses,
+    and what one resampling's jitter added to it (J, without the floors). The hypotheses lie
+    far below the walls' lower ends, so that they only fly, in a world whose drain is deeper
+    still (a drained hypothesis is not jittered). There the side camera cannot see them and
+    the overhead one sees them all, so that "not visible" from both weighs them alike; the
+    first frame's seeding resamples them (and adds one fresh hypothesis on the table, left
+    out)."""
+    s = len(SHAPES)
     deep_drain = dataclasses.replace(WORLD, drain_height=-100.0)
     config = EstimatorConfig(particle_count=g * s, initial_injection=1.0 / g)
     pf = ParticleFilter(config, deep_drain, Simulator(deep_drain, SHAPES),
-                        np.random.default_rng(9))
-    rng = np.random.default_rng(10)
+                        np.random.default_rng(seed))
+    rng = np.random.default_rng(seed + 1)
     spread = np.array([1.0, 1.0, 0.3, 1.5, 1.5, 3.0])
     mixing = rng.normal(size=(6, 6))
     covariance = mixing @ mixing.T + 3 * np.eye(6)
@@ -716,22 +717,47 @@ def test_resampled_hypotheses_are_roughened_with_silverman_bandwidth_over_the_hy
     assert belief.injected == s
     kept = pf.particles.take(np.arange((g - 1) * s))  # the fresh hypothesis comes last
     after = weighted_state_covariance(kept, np.full(len(kept), 1.0 / len(kept)))
-    jitter = after - before - np.diag(np.square(pf.config.roughening_floor))
-    # In the set's own coordinates the jitter's covariance is h^2 times the identity, but for
-    # the angle and spin, which each member draws on its own (so they do not co-vary with the
-    # shared centre of mass's jitter).
-    h = pf.config.roughening * g ** (-1.0 / 10.0)
-    own, shared = [2, 5], [0, 1, 3, 4]
-    expected = before.copy()
-    expected[np.ix_(own, shared)] = expected[np.ix_(shared, own)] = 0.0
-    whiten = np.linalg.inv(np.linalg.cholesky(before))
-    relative = whiten @ jitter @ whiten.T
-    target = whiten @ expected @ whiten.T
-    measured = float(np.sqrt(np.mean(np.diag(relative))))
-    assert abs(measured / h - 1.0) < 0.15, (
-        f"roughening bandwidth {measured:.4f} per unit of the set's spread, Silverman's rule "
-        f"gives {h:.4f} for {g} hypotheses")
-    assert np.abs(relative - h * h * target).max() < 0.5 * h * h, relative.round(4)
+    return before, after - before - np.diag(np.square(config.roughening_floor))
+
+
+@pytest.mark.parametrize("g, repeats", [(5000, 1), (28, 150)])
+def test_resampled_hypotheses_are_roughened_with_a_bandwidth_for_each_rule(g, repeats):
+    """After resampling, each hypothesis is jittered by N(0, S Sigma S + diag(floor^2)), Sigma
+    the set's weighted 6-D covariance: for G hypotheses, each member's angle and spin on its
+    own with Silverman's rule in six dimensions, roughening * G^(-1/10), and the shared centre
+    of mass and velocity with that or centre_roughening * G^(-1/3), whichever is wider. At
+    G = 5,000 (N = 35,000) that is Silverman's; at G = 28 (N = 200) the other, 1.7 times wider.
+    A small set's jitter is measured over many resamplings."""
+    config = EstimatorConfig()
+    silverman = config.roughening * g ** (-1 / 10)
+    shared, own = [0, 1, 3, 4], [2, 5]
+    bandwidths = {
+        "centre of mass and velocity": (shared, max(silverman,
+                                                    config.centre_roughening * g ** (-1 / 3))),
+        "angle and spin": (own, silverman)}
+    relative = {name: 0.0 for name in bandwidths}
+    across = 0.0
+    for seed in range(repeats):
+        before, jitter = _jitter_of_one_resampling(g, 9 + 2 * seed)
+        whiten = {}
+        for name, (block, _) in bandwidths.items():
+            # In the block's own coordinates the jitter's covariance is h^2 times the identity.
+            whiten[name] = np.linalg.inv(np.linalg.cholesky(before[np.ix_(block, block)]))
+            relative[name] += (whiten[name] @ jitter[np.ix_(block, block)]
+                               @ whiten[name].T) / repeats
+        # Members draw their angle and spin on their own: they do not co-vary with the
+        # shared centre of mass's jitter.
+        across += (whiten["centre of mass and velocity"] @ jitter[np.ix_(shared, own)]
+                   @ whiten["angle and spin"].T) / repeats
+    for name, (block, h) in bandwidths.items():
+        measured = float(np.sqrt(np.mean(np.diag(relative[name]))))
+        assert abs(measured / h - 1.0) < 0.15, (
+            f"{name}: roughening bandwidth {measured:.4f} per unit of the set's spread, the "
+            f"rule gives {h:.4f} for {g} hypotheses")
+        assert np.abs(relative[name] - h * h * np.eye(len(block))).max() < 0.5 * h * h, (
+            name, relative[name])
+    scale = np.prod([h for _, h in bandwidths.values()])
+    assert np.abs(across).max() < 0.5 * scale, across
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -742,8 +768,10 @@ def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
     wall's far side took a planner's look-ahead 40 s), and every drained one only falls (one
     rising below the drain passes under a wall's open end and back onto the table beyond it).
     A body crossing the drain line as it hits a wall's lower end bounces up from there, as the
-    object would: drained means below the drain at the update before (compared across updates
-    that do not resample, which keep each hypothesis where it was in the set)."""
+    object would, its centre of mass below the line for a few frames: drained means out of
+    reach of the walls at the update before, below the drain by more than the largest shape's
+    radius (compared across updates that do not resample, which keep each hypothesis where it
+    was in the set)."""
     pf, track = make_filter(seed), swinging_bat(seconds=4.0)
     x_low, x_high, drain, ceiling = WORLD.table_box()
     gone = [CameraReading(False, math.nan, math.nan)] * len(WORLD.cameras)
@@ -756,9 +784,9 @@ def test_with_nothing_in_view_no_hypothesis_ends_up_beyond_a_wall(seed):
         beyond = (y >= drain) & ((x < x_low) | (x > x_high) | (y > ceiling))
         assert not beyond.any(), f"{beyond.sum()} hypotheses beyond the walls at {0.02 * k} s"
         if not belief.resampled and len(drained):
-            rising = drained & (y < drain) & (pf.particles.velocity[:, 1] > 0.0)
+            rising = drained & (pf.particles.velocity[:, 1] > 0.0)
             assert not rising.any(), f"{rising.sum()} drained hypotheses rise at {0.02 * k} s"
-        drained = y < drain
+        drained = y < drain - SHAPES.max_radius
     assert resampled >= 10
 
 

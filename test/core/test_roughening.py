@@ -34,10 +34,13 @@ def test_covariance_is_the_weighted_one_with_the_angle_unwrapped():
         assert np.allclose(got, expected, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("scale", [0.3, np.array([0.5, 0.5, 0.2, 0.5, 0.5, 0.2])])
 @pytest.mark.parametrize("collapsed", [False, True])
-def test_the_jitter_has_the_scaled_covariance_plus_the_floors(collapsed):
+def test_the_jitter_has_the_scaled_covariance_plus_the_floors(collapsed, scale):
+    """One bandwidth for every coordinate, or one per coordinate (the filter's centres and
+    angles fall at different rates)."""
     rng = np.random.default_rng(1)
-    n, scale = 40000, 0.3
+    n = 40000
     bodies = random_set(rng, n, 3.0)
     covariance = weighted_state_covariance(bodies, np.full(n, 1.0 / n))
     if collapsed:  # all copies of one particle: only the floors jitter them
@@ -47,7 +50,7 @@ def test_the_jitter_has_the_scaled_covariance_plus_the_floors(collapsed):
     before = bodies.copy()
     roughen(bodies, covariance, scale, floor, rng)
     jitter = bodies.as_matrix()[:, :6] - before.as_matrix()[:, :6]
-    expected = scale ** 2 * covariance + np.diag(floor ** 2)
+    expected = np.outer(scale, scale) * covariance + np.diag(floor ** 2)
     sd = np.sqrt(np.diag(expected))
     assert np.allclose(np.cov(jitter, rowvar=False), expected, rtol=0,
                        atol=0.03 * np.outer(sd, sd).max())
