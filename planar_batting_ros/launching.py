@@ -16,9 +16,10 @@ Processes
     :class:`ProcessGraph` starts executables with default signal dispositions (a non-interactive
     shell starts background jobs with SIGINT ignored), each in its own session, with its output
     kept in a log file; waits for node names or topics to appear, with a timeout, failing early
-    with the output of any process that died; and stops every process with SIGINT, then SIGTERM,
-    then SIGKILL, so that none is left behind. Children also get SIGKILL if the starting process
-    dies (``PR_SET_PDEATHSIG``): start them from a thread that outlives them (the main thread).
+    with the output of any process that died; and stops every process with SIGINT (one at a
+    time, doc/teardown.md), then SIGTERM, then SIGKILL, so that none is left behind. Children
+    also get SIGKILL if the starting process dies (``PR_SET_PDEATHSIG``): start them from a
+    thread that outlives them (the main thread).
 
 Fast DDS leaves ``/dev/shm/fastdds_*`` files behind; :func:`shm_files` and
 :func:`remove_stale_shm` let a session remove the ones it created that no live process uses.
@@ -45,6 +46,22 @@ MAX_DOMAIN_ID = 101
 SHM_DIR = Path('/dev/shm')
 SHM_PATTERNS = ('fastdds_*', 'sem.fastdds_*')
 _PR_SET_PDEATHSIG = 1
+
+
+#: [s] how long :meth:`ProcessGraph.stop` waits for one interrupted process before the next.
+STOP_TURN = 3.0
+#: [s] after a process exits, for its peers to take in its departure.
+DEPARTURE_SETTLE = 0.05
+
+
+def _wait_for_exit(processes, deadline):
+    """Wait until every one of ``processes`` has exited or ``deadline`` (monotonic) passes;
+    whether they all exited."""
+    while any(p.running() for p in processes):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+    return True
 
 
 class LaunchError(PlanarBattingError):
@@ -331,18 +348,35 @@ class ProcessGraph:
     def stop(self, names=None, sigint_timeout=10.0, sigterm_timeout=5.0):
         """Stop processes (default all) with SIGINT, then SIGTERM, then SIGKILL.
 
+        SIGINT goes to one process at a time, the last started first, each given up to
+        :data:`STOP_TURN` to exit and its peers :data:`DEPARTURE_SETTLE` to take in its
+        departure before the next is interrupted; what is still running then is waited for up to
+        ``sigint_timeout`` from its SIGINT. Interrupted all at once, the nodes deleted their DDS
+        participants while each was being told of the others' departures, and Fast DDS's
+        participant deletion can wait without end for such a discovery callback (its
+        ``set_listener(nullptr)`` spins on the callback's mutex and starves it; eProsima/Fast-DDS
+        #6513; native stacks in doc/teardown.md). A teardown with no discovery event under way
+        cannot meet it.
+
         Returns ``{name: exit code}``; a negative code is the signal that ended the process.
         """
         chosen = [self.processes[n] for n in (names or list(self.processes))]
-        for signum, timeout in ((signal.SIGINT, sigint_timeout),
-                                (signal.SIGTERM, sigterm_timeout),
-                                (signal.SIGKILL, 5.0)):
+        interrupted = {}
+        for p in sorted(chosen, key=lambda p: p.started, reverse=True):
+            if not p.running():
+                continue
+            p.signal(signal.SIGINT)
+            interrupted[p.name] = time.monotonic()
+            if _wait_for_exit([p], interrupted[p.name] + min(STOP_TURN, sigint_timeout)):
+                time.sleep(DEPARTURE_SETTLE)
+        alive = [p for p in chosen if p.running()]
+        if alive:
+            _wait_for_exit(alive, max(interrupted[p.name] for p in alive) + sigint_timeout)
+        for signum, timeout in ((signal.SIGTERM, sigterm_timeout), (signal.SIGKILL, 5.0)):
             alive = [p for p in chosen if p.running()]
             for p in alive:
                 p.signal(signum)
-            deadline = time.monotonic() + timeout
-            while any(p.running() for p in alive) and time.monotonic() < deadline:
-                time.sleep(0.02)
+            _wait_for_exit(alive, time.monotonic() + timeout)
         for p in chosen:  # reap, and make sure no other member of its group survives
             p.popen.wait()
             with contextlib.suppress(ProcessLookupError, PermissionError):

@@ -334,7 +334,8 @@ def stop_graph(graph):
     """Stop every process, the recorder last (it must see the others' last messages).
 
     The waits are generous: on a loaded 2-core machine a node's shutdown (destroying its DDS
-    entities, ending its threads) has taken more than 15 s after its closing line.
+    entities, ending its threads) has taken more than 15 s after its closing line, when nodes
+    were still interrupted all at once (doc/teardown.md).
     """
     first = [name for name in graph.processes if name != "recorder"]
     codes = graph.stop(first, **STOP_WAITS) if first else {}

@@ -12,8 +12,8 @@ Fixtures
                      ``ros2 run planar_batting_ros camera`` starts; ``ros_graph.start(name, argv)``
                      starts any command; ``wait_for_nodes``/``wait_for_topics`` wait with a
                      timeout; ``stop()`` returns exit codes. At teardown every process is stopped
-                     (SIGINT, SIGTERM, SIGKILL), even when the test failed or timed out, and the
-                     test fails if one was still alive.
+                     (SIGINT one at a time, SIGTERM, SIGKILL), even when the test failed or
+                     timed out, and the test fails if one was still alive.
     ``rclpy_node``   an rclpy node in a private context, for talking to the started processes;
                      ``spin_until(predicate, timeout)`` spins it until ``predicate()`` is true.
     ``context``      a private, initialised rclpy Context (no signal handlers), shut down at

@@ -109,9 +109,10 @@ class Watch:
 
 
 def _teardown_hung(code, output):
-    """Whether a process was ended while hung in DDS's node teardown (nodes/common.py: after a
-    peer was killed with SIGKILL, rclpy's destroy_node at times does not return; the process
-    writes its stacks at SIGTERM and ends by the stop's SIGKILL or its own watchdog)."""
+    """Whether a process was ended while hung in DDS's node teardown (doc/teardown.md: a peer
+    killed with SIGKILL leaves when its lease runs out, at a time no stop can avoid, and
+    rclpy's destroy_node then at times does not return; the process writes its stacks at
+    SIGTERM and ends by the stop's SIGKILL or its own watchdog)."""
     return code in (1, -signal.SIGTERM, -signal.SIGKILL) and "in destroy_node" in output
 
 
