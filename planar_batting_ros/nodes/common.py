@@ -222,13 +222,16 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     prints one line naming the node and the culprit and exits with status 2.
 
     Once the node's own ``close`` is done (its logs closed, its summary printed), what is left is
-    the middleware's teardown, which has hung in DDS: in rclpy's ``destroy_node``, in world_sim
-    and the camera, once in CI and in 1 of 5 runs under load of the fault test that SIGKILLs the
-    estimator, and once in ``make run``'s Ctrl-C test with nothing killed. A SIGTERM then (its
-    caller has waited long enough) first writes every thread's stack to stderr; past
-    ``teardown_grace`` the process writes them ("Timeout" and the frames) and exits with status
-    1. Either way a hang says where it is.
+    the middleware's teardown, which can hang in rclpy's ``destroy_node``: Fast DDS's
+    participant deletion waits without end for a discovery callback under way, a peer's
+    departure (eProsima/Fast-DDS #6513, doc/teardown.md). Graphs we start are stopped one
+    process at a time, which avoids it; a graph interrupted all at once, or a peer killed, can
+    still meet it. A SIGTERM then (its caller has waited long enough) first writes every
+    thread's stack to stderr; past ``teardown_grace`` the process writes them ("Timeout" and the
+    frames) and exits with status 1. Either way a hang says where it is, and so does a crash
+    (SIGSEGV, SIGABRT: every thread's stack, then the signal's own end).
     """
+    faulthandler.enable(file=sys.stderr, all_threads=True)
     rclpy.init(args=args)
     node = None
     try:
