@@ -22,7 +22,9 @@ while True:
 POLITE = '''
 import signal, sys, time
 def bye(signum, frame):
-    print('got', signal.Signals(signum).name, flush=True)
+    print('got', signal.Signals(signum).name, time.monotonic(), flush=True)
+    time.sleep(0.1)  # a node's teardown
+    print('left', time.monotonic(), flush=True)
     sys.exit(0)
 signal.signal(signal.SIGINT, bye)
 print('polite ready', flush=True)
@@ -102,24 +104,10 @@ def test_stop_escalates_to_sigkill_and_leaves_nothing(ros_graph):
     assert not alive(stubborn.pid) and not alive(polite.pid)
 
 
-SLOW_TO_LEAVE = '''
-import signal, sys, time
-def bye(signum, frame):
-    print('interrupted', time.monotonic(), flush=True)
-    time.sleep(0.3)  # a node's teardown
-    print('left', time.monotonic(), flush=True)
-    sys.exit(0)
-signal.signal(signal.SIGINT, bye)
-print('ready', flush=True)
-while True:
-    time.sleep(1)
-'''
-
-
 def test_stop_interrupts_one_process_at_a_time_the_last_started_first(ros_graph):
     """Each process is interrupted only once the one before it has left (Fast DDS's participant
     deletion can wait without end on a peer's departure under way, doc/teardown.md)."""
-    processes = [ros_graph.start(f'p{k}', [sys.executable, '-c', SLOW_TO_LEAVE]) for k in range(3)]
+    processes = [ros_graph.start(f'p{k}', [sys.executable, '-c', POLITE]) for k in range(3)]
     deadline = time.monotonic() + 30
     while not all('ready' in p.output() for p in processes):
         assert time.monotonic() < deadline, ros_graph.report()
@@ -127,12 +115,12 @@ def test_stop_interrupts_one_process_at_a_time_the_last_started_first(ros_graph)
     assert ros_graph.stop() == {'p0': 0, 'p1': 0, 'p2': 0}
 
     def moment(process, word):
-        return next(float(line.split()[1]) for line in process.output().splitlines()
+        return next(float(line.split()[-1]) for line in process.output().splitlines()
                     if line.startswith(word))
 
     last_first = processes[::-1]
     for leaving, next_one in zip(last_first, last_first[1:]):
-        assert moment(next_one, 'interrupted') > moment(leaving, 'left'), ros_graph.report()
+        assert moment(next_one, 'got') > moment(leaving, 'left'), ros_graph.report()
 
 
 def test_wait_fails_fast_with_the_output_of_a_process_that_died(ros_graph):
