@@ -232,6 +232,12 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     (SIGSEGV, SIGABRT: every thread's stack, then the signal's own end).
     """
     faulthandler.enable(file=sys.stderr, all_threads=True)
+    # rclpy's handler shuts the context down on SIGINT and then calls the one it replaced.
+    # Python's default raises KeyboardInterrupt at the next bytecode, which can be inside numba's
+    # callback into the interpreter from a running kernel (``_numba_unpickle``): the kernel
+    # then failed (a SystemError) or crashed the process (SIGSEGV, doc/teardown.md). The
+    # shutdown alone stops the node: spin returns, and a constructor's next call to rclpy fails.
+    signal.signal(signal.SIGINT, _interrupt_is_a_shutdown)
     rclpy.init(args=args)
     node = None
     try:
@@ -256,6 +262,10 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _interrupt_is_a_shutdown(signum, frame) -> None:
+    """SIGINT's Python handler: nothing to do, rclpy's own has shut the context down."""
 
 
 def _is_the_interrupt(error: Exception) -> bool:

@@ -158,8 +158,8 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
     watch.spin_until(lambda: watch.now() >= up_at + 5.5, 60 + 6.0 / rate, ros_graph)
     rclpy_node.spin_until(lambda: False, timeout=1.0)
     # The world first: the restarted estimator, the last started, would otherwise be interrupted
-    # first, busy with frames, and a SIGINT inside its compiled physics has crashed it (SIGSEGV,
-    # twice in 20 runs; doc/teardown.md).
+    # first, busy with frames (a SIGINT inside its compiled physics crashed it twice in 20 runs
+    # before nodes took SIGINT as a shutdown alone; doc/teardown.md).
     codes = ros_graph.stop(["world_sim"], sigint_timeout=20)
     codes.update(ros_graph.stop(sigint_timeout=20))
     hung = [name for name, code in codes.items()
