@@ -247,9 +247,9 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
         name = getattr(node_class, "NODE_NAME", node_class.__name__)
         print(f"{name}: error: {error}", file=sys.stderr)
         sys.exit(2)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:  # SIGINT and SIGTERM end here (or below)
         pass
-    except (NotInitializedException, RuntimeError, SystemError) as error:
+    except (NotInitializedException, RuntimeError) as error:
         if not _is_the_interrupt(error):
             raise
     finally:
@@ -274,23 +274,8 @@ def _is_the_interrupt(error: Exception) -> bool:
         # A signal during the constructor (compiling kernels takes seconds) shuts the context
         # down before the node is made.
         return not rclpy.ok()
-    if isinstance(error, SystemError):
-        # Ctrl-C inside a compiled (numba) kernel, e.g. during a planner's decision, comes out
-        # as a SystemError caused by the KeyboardInterrupt.
-        return _caused_by(error, KeyboardInterrupt)
     # A SIGINT or SIGTERM can shut the context down while the executor is taking a message;
     # rclpy then raises RuntimeError from the take ("Unable to convert call argument"), at times
     # a moment before the context reads as shut down (seen once in `make run`'s Ctrl-C test).
     # After a shutdown that is the shutdown; before one it is a real error.
     return _shut_down_within(SHUTDOWN_GRACE)
-
-
-def _caused_by(error: BaseException, kind: type) -> bool:
-    """Whether ``kind`` is ``error`` or in its chain of causes and contexts."""
-    seen = set()
-    while error is not None and id(error) not in seen:
-        if isinstance(error, kind):
-            return True
-        seen.add(id(error))
-        error = error.__cause__ or error.__context__
-    return False
