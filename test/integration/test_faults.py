@@ -13,6 +13,7 @@ What flows, not how fast: sim time runs at a reduced real-time factor, deadlines
 """
 
 import math
+import re
 import signal
 import time
 
@@ -63,6 +64,7 @@ class Watch:
         self.belief_sources = []  # the publisher's gid of each belief, in the same order
         self.plans = []  # (newest truth stamp when it came [s], BatPlan)
         self.plan_eras = []  # the era each plan came in
+        self.plan_arrivals = []  # the wall-clock time [s since the epoch] each plan came
         self.segments = []
         self.commands = []
         self.era = 0
@@ -81,6 +83,7 @@ class Watch:
     def _on_plan(self, msg):
         self.plans.append((self.now(), msg))
         self.plan_eras.append(self.era)
+        self.plan_arrivals.append(time.time())
 
     def _on_truth(self, msg):
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -182,16 +185,21 @@ def test_estimator_killed_and_restarted_tracks_again_and_the_planner_holds(ros_g
     best = min(e for _, e in errors)
     assert best <= 0.1, (f"the restarted estimator's beliefs until {up_at + 5.0:.2f} s: at best "
                          f"{best:.3f} m from the truth\n{ros_graph.report()}")
-    # No belief, no strike: nothing stamped between the killed estimator's last belief and the
-    # new one's being up is a strike (a plan is stamped with the belief it was decided on).
-    # Not up to the first new belief this process saw: the planner can have the new
-    # estimator's first beliefs before this process's subscription has matched its publisher.
-    no_estimator = min(first_new, up_at)
-    gap = [p for _, p in watch.plans
-           if killed_at < conversions.to_seconds(p.header.stamp) < no_estimator]
+    # No belief, no strike: no plan stamped after the killed estimator's last belief (a plan is
+    # stamped with the belief it was decided on) and come before the new estimator was up is
+    # a strike. "Up" is the wall-clock stamp of the new estimator's constructor's last line: it
+    # publishes no belief before it. Sim time would not do: this process's view of it lags
+    # the graph's on a loaded machine, and its subscription can match the new publisher after
+    # the planner's has (a strike on the new estimator's first belief came 0.03 s of sim time
+    # before this process's "up").
+    up_wall = float(re.search(r"\[(\d+\.\d+)\] \[estimator\]: estimator: \d+ particles",
+                              restarted.output()).group(1))
+    gap = [p for arrival, p in zip(watch.plan_arrivals, (p for _, p in watch.plans))
+           if arrival < up_wall and conversions.to_seconds(p.header.stamp) > killed_at]
     assert not [p for p in gap if p.mode == BatPlan.MODE_STRIKE], (
         f"last belief of the killed estimator {killed_at:.3f} s, the new one up at "
         f"{up_at:.3f} s: {gap}")
+    no_estimator = min(first_new, up_at)
     # And the bat is held: once the last plan before the kill is done (a sinusoid's end, a
     # strike's time) and braked (1 s), every setpoint until the new belief is at rest.
     last = conversions.plan_from_message(max(
