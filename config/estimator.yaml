@@ -23,4 +23,5 @@ estimator:
     max_prediction_step: 0.02
     tempering_stages: 4
     move_budget: 10000
+    move_steps: 1
     random_seed: -1

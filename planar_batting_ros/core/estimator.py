@@ -67,7 +67,8 @@ the members part, as their outlines touch differently. One update,
      readings, weighed on the member flown back to each frame, and otherwise goes back to the
      angle and spin it was drawn with. The jitter is process noise the flight does not have,
      and without the move a wrong outline followed the silhouettes along an angle track no
-     flight has;
+     flight has. ``move_steps`` above 1 adds steps of the same target where the window has a
+     reading to weigh;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -102,11 +103,17 @@ from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resample_move import (
     MOVED_SHAPE_SHARE,
     FrameWindow,
-    log_likelihood_change,
     moved_frames,
+    moved_steps,
+    window_log_likelihood,
 )
 from planar_batting_ros.core.resampling import SCHEMES
-from planar_batting_ros.core.roughening import DIMENSIONS, roughen, weighted_state_covariance
+from planar_batting_ros.core.roughening import (
+    DIMENSIONS,
+    past_limit,
+    roughen,
+    weighted_state_covariance,
+)
 from planar_batting_ros.core.sampling import MAX_REDRAWS
 from planar_batting_ros.core.state import BodyState
 from planar_batting_ros.errors import PlanarBattingError
@@ -180,6 +187,8 @@ PARAMETERS = {
                          1, 20),
     "move_budget": ("member-frames the move step after a resampling may weigh (0: no move)",
                     0, 10_000_000),
+    "move_steps": ("most Metropolis-Hastings steps of the move step, as its budget allows",
+                   1, 100),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
 
@@ -218,6 +227,10 @@ class EstimatorConfig:
     # The move step after each resampling (:mod:`~planar_batting_ros.core.resample_move`):
     # with some 3 shapes in play, all 10 frames of its window at N = 2,000 and one at 20,000.
     move_budget: int = 10_000
+    # Steps of the move within that budget. Three pass the N = 200 log score and ellipse rows
+    # (one step at N = 2,000 while two shapes or more are in play), but Table I's closed-loop
+    # passes fell with them (doc/estimation.md, first section): the filter serves batting.
+    move_steps: int = 1
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
@@ -558,19 +571,48 @@ class ParticleFilter:
         """The move step (:mod:`~planar_batting_ros.core.resample_move`): each roughened
         member of the ``moved_shapes`` (S,) bool keeps its jittered angle and spin with the
         Metropolis-Hastings probability of the window's frames, else goes back to
-        ``drawn_turn`` (angle, spin) as drawn."""
+        ``drawn_turn`` (angle, spin) as drawn; then further steps propose, for each member,
+        the jitter of a member of its shape drawn at random, with a random sign."""
+        config = self.config
         rows = np.flatnonzero(moved_shapes[kept.shape])
-        frames = moved_frames(self.config.move_budget, len(rows))
-        if not frames or not len(self._window) or self.config.roughening == 0:
+        frames = moved_frames(config.move_budget, len(rows))
+        if not frames or not len(self._window) or config.roughening == 0:
             return
-        change = log_likelihood_change(
-            self._window, self.shapes, self.projection_iterations,
-            self.config.likelihood_floor, self.time, applied, self.simulator.gravity, frames,
-            rows, kept.position, kept.velocity, (kept.angle, kept.angular_velocity),
-            drawn_turn, kept.shape, flying_since)
-        back = rows[np.log(self.rng.random(len(rows))) >= change]
-        kept.angle[back] = drawn_turn[0][back]
-        kept.angular_velocity[back] = drawn_turn[1][back]
+
+        def log_likelihood(turn):
+            return window_log_likelihood(
+                self._window, self.shapes, self.projection_iterations, config.likelihood_floor,
+                self.time, applied, self.simulator.gravity, frames, rows, kept.position,
+                kept.velocity, turn, kept.shape, flying_since)
+
+        jitter = [(kept.angle - drawn_turn[0])[rows],
+                  (kept.angular_velocity - drawn_turn[1])[rows]]
+        current = log_likelihood(drawn_turn)
+        proposed = log_likelihood((kept.angle, kept.angular_velocity))
+        back = np.log(self.rng.random(len(rows))) >= proposed - current
+        kept.angle[rows[back]] = drawn_turn[0][rows[back]]
+        kept.angular_velocity[rows[back]] = drawn_turn[1][rows[back]]
+        current = np.where(back, current, proposed)
+        shape = kept.shape[rows]
+        # Without a reading on the screen the target is flat, and further steps would only
+        # spread the angles and spins (as the object out of sight is resampled at each frame).
+        steps = moved_steps(config.move_budget, len(rows), frames, config.move_steps)
+        for _ in range(steps - 1 if self._window.used[-frames:].any() else 0):
+            donors = np.arange(len(rows))
+            for k in np.flatnonzero(moved_shapes):
+                own = np.flatnonzero(shape == k)
+                donors[own] = own[self.rng.permutation(len(own))]
+            sign = np.where(self.rng.random(len(rows)) < 0.5, -1.0, 1.0)
+            angle, spin = kept.angle.copy(), kept.angular_velocity.copy()
+            angle[rows] += sign * jitter[0][donors]
+            spin[rows] += sign * jitter[1][donors]
+            proposed = log_likelihood((angle, spin))
+            # As roughening's: no spin past the limit and past the member's own.
+            keep = (np.log(self.rng.random(len(rows))) < proposed - current) & ~past_limit(
+                kept.angular_velocity[rows], spin[rows], self._spin_limit)
+            kept.angle[rows[keep]] = angle[rows[keep]]
+            kept.angular_velocity[rows[keep]] = spin[rows[keep]]
+            current = np.where(keep, proposed, current)
 
     def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
         """Jitter with Silverman's bandwidth for G hypotheses in six dimensions,

@@ -8,11 +8,10 @@ track no flight has, while the frames behind it, which no longer weigh anything,
 ruled that track out. Seed 14's re-serve (a superellipse), for one: the filter split it 50/50
 with an ellipse in flight, where the Bayes posterior named the superellipse at 1.0.
 
-The move is one Metropolis-Hastings step on each member's (angle, spin), its centre of mass
-and velocity held where roughening put them. The proposal is the jitter itself (a Gaussian
-about the member's drawn angle and spin, symmetric); the target is the member's likelihood
-of the window's frames, each frame's readings weighed on the member flown back ballistically
-to that frame's stamp:
+The move is a few Metropolis-Hastings steps on each member's (angle, spin), its centre of mass
+and velocity held where roughening put them. The target is the member's likelihood of the
+window's frames, each frame's readings weighed on the member flown back ballistically to that
+frame's stamp:
 
     accept (phi', omega') with probability min(1, L(phi', omega') / L(phi, omega)),
 
@@ -21,13 +20,22 @@ to that frame's stamp:
 with ``e_f = 1`` for the frames before this one and, for this frame, the exponent of its
 likelihood applied so far (a tempered update has applied only part of it). Only readings with
 both endpoints on the screen are weighed (the compiled likelihood's case). Frames before a
-member's last impact are left out, since the flight back is ballistic.
+member's last impact are left out, since the flight back is ballistic. The first step's
+proposal is the jitter itself (a Gaussian about the member's drawn angle and spin, symmetric).
+Each further step adds to the member's state the jitter that roughening gave a member of its
+shape drawn at random, with a random sign: a proposal independent of the state and symmetric,
+of the kernel's own scale. One step (the default) leaves the members of a small set where
+their single jitter fell. At N = 200, 28 members per shape sample its angle and spin, and the
+true shape's lost to a wrong one's that happened to fit: below 0.01 on the true shape 3 s
+after 17 of 40 serves (seeds 0-19). Three steps brought that to 7, but the planner batted
+worse on them (doc/estimation.md, first section).
 
-Cost: a member-frame is one image per camera for each of the two angles. The window is the
-last :data:`WINDOW_FRAMES` frames, shortened to what the filter's ``move_budget`` allows for
-the members it moves (every member of a shape with :data:`MOVED_SHAPE_SHARE` of the posterior
-or more: the others' outlines no longer explain the readings, and moving them changes nothing
-the belief shows).
+Cost: a member-frame is one image per camera for each of the two angles of the first step;
+each further step images only its proposal. The window is the last :data:`WINDOW_FRAMES`
+frames, shortened to what the filter's ``move_budget`` allows for the members it moves (every
+member of a shape with :data:`MOVED_SHAPE_SHARE` of the posterior or more: the others'
+outlines no longer explain the readings, and moving them changes nothing the belief shows),
+and the steps are as many of the filter's ``move_steps`` as the budget then allows.
 """
 
 from __future__ import annotations
@@ -91,49 +99,49 @@ class FrameWindow:
         self.used = np.concatenate([self.used, used])[keep]
 
 
-def log_likelihood_change(window: FrameWindow, shapes, iterations, floor: float, now: float,
+def window_log_likelihood(window: FrameWindow, shapes, iterations, floor: float, now: float,
                           exponent_now: float, gravity, frames: int, rows, position, velocity,
-                          proposed, current, shape, flying_since) -> np.ndarray:
-    """(M,) ``log L(proposed) - log L(current)`` over the last ``frames`` frames of the window
-    for the members ``rows``: ``proposed`` and ``current`` are (angle, spin) arrays over the
-    whole set, ``flying_since`` (N,) each member's last impact [s]; ``now`` the stamp of the
-    set, which is the window's last frame, weighed with ``exponent_now``."""
+                          turn, shape, flying_since) -> np.ndarray:
+    """(M,) ``log L`` over the last ``frames`` frames of the window for the members ``rows``
+    at the centres of mass ``position``, ``velocity`` and the (angle, spin) arrays ``turn``,
+    all over the whole set; ``flying_since`` (N,) each member's last impact [s]; ``now`` the
+    stamp of the set, which is the window's last frame, weighed with ``exponent_now``."""
     first = max(0, len(window) - frames)
     exponent = np.ones(len(window) - first)
     if len(exponent) and window.stamps[-1] == now:
         exponent[-1] = exponent_now
-    return _log_likelihood_change(
+    return _window_log_likelihood(
         *shapes.tables, shapes.radius, window.poses, np.asarray(iterations, dtype=np.intp),
         window.sigma, float(floor), window.stamps[first:] - now, window.readings[first:],
         window.used[first:], exponent, float(gravity[0]), float(gravity[1]),
-        np.ascontiguousarray(rows, dtype=np.intp), position, velocity, proposed[0], proposed[1],
-        current[0], current[1], shape.astype(np.intp), flying_since - now)
+        np.ascontiguousarray(rows, dtype=np.intp), position, velocity, turn[0], turn[1],
+        shape.astype(np.intp), flying_since - now)
 
 
 @njit(cache=True, parallel=ROWS_IN_PARALLEL)
-def _log_likelihood_change(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor,
+def _window_log_likelihood(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor,
                            offsets, readings, used, exponent, gx, gy, rows, position, velocity,
-                           angle_new, spin_new, angle_old, spin_old, shape, flying_since):
-    change = np.empty(len(rows))
+                           angle, spin, shape, flying_since):
+    total = np.empty(len(rows))
     if len(rows) < PARALLEL_MEMBERS:
         for j in range(len(rows)):
-            change[j] = _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma,
-                                       floor, offsets, readings, used, exponent, gx, gy,
-                                       rows[j], position, velocity, angle_new, spin_new,
-                                       angle_old, spin_old, shape, flying_since)
+            total[j] = _member_log_likelihood(h_flat, dh_flat, step, radius, poses, iterations,
+                                              sigma, floor, offsets, readings, used, exponent,
+                                              gx, gy, rows[j], position, velocity, angle, spin,
+                                              shape, flying_since)
     else:
         for j in prange(len(rows)):
-            change[j] = _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma,
-                                       floor, offsets, readings, used, exponent, gx, gy,
-                                       rows[j], position, velocity, angle_new, spin_new,
-                                       angle_old, spin_old, shape, flying_since)
-    return change
+            total[j] = _member_log_likelihood(h_flat, dh_flat, step, radius, poses, iterations,
+                                              sigma, floor, offsets, readings, used, exponent,
+                                              gx, gy, rows[j], position, velocity, angle, spin,
+                                              shape, flying_since)
+    return total
 
 
 @njit(cache=True, inline="always")
-def _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor, offsets,
-                   readings, used, exponent, gx, gy, i, position, velocity, angle_new,
-                   spin_new, angle_old, spin_old, shape, flying_since):
+def _member_log_likelihood(h_flat, dh_flat, step, radius, poses, iterations, sigma, floor,
+                           offsets, readings, used, exponent, gx, gy, i, position, velocity,
+                           angle, spin, shape, flying_since):
     total = 0.0
     k = shape[i]
     for f in range(len(offsets)):
@@ -148,14 +156,8 @@ def _member_change(h_flat, dh_flat, step, radius, poses, iterations, sigma, floo
             cx, cy, ax, ay, axis, focal = poses[c]
             a, b, q = readings[f, c]
             lo, hi, front = image_of(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis,
-                                     focal, x, y, angle_new[i] + spin_new[i] * tau, k,
-                                     iterations[c])
-            gain = _log_on_screen(lo, hi, front, a, b, sigma[c], floor, q)
-            lo, hi, front = image_of(h_flat, dh_flat, step, radius, cx, cy, ax, ay, axis,
-                                     focal, x, y, angle_old[i] + spin_old[i] * tau, k,
-                                     iterations[c])
-            gain -= _log_on_screen(lo, hi, front, a, b, sigma[c], floor, q)
-            total += exponent[f] * gain
+                                     focal, x, y, angle[i] + spin[i] * tau, k, iterations[c])
+            total += exponent[f] * _log_on_screen(lo, hi, front, a, b, sigma[c], floor, q)
     return total
 
 
@@ -163,3 +165,10 @@ def moved_frames(budget: int, members: int) -> int:
     """Frames of the window a move of ``members`` members may weigh within ``budget``
     member-frames (at most :data:`WINDOW_FRAMES`)."""
     return min(WINDOW_FRAMES, budget // max(members, 1))
+
+
+def moved_steps(budget: int, members: int, frames: int, steps: int) -> int:
+    """Metropolis-Hastings steps (at most ``steps``, at least one) of a move of ``members``
+    members over ``frames`` frames within ``budget`` member-frames, a step costing at most
+    ``members * frames``."""
+    return max(1, min(steps, budget // max(members * frames, 1)))

@@ -93,6 +93,12 @@ def _state(position, angle, velocity, angular_velocity, centre, i, row):
     row[3], row[4], row[5] = velocity[i, 0], velocity[i, 1], angular_velocity[i]
 
 
+def past_limit(value, jittered, limit: float) -> np.ndarray:
+    """Where a jitter takes ``value`` to ``jittered`` past both ``limit`` and the value's own
+    magnitude (those jitters are not applied)."""
+    return np.abs(jittered) > np.maximum(np.abs(value), limit)
+
+
 def _factor(kernel: np.ndarray) -> np.ndarray:
     """F with F F^T = kernel, for a kernel (k, k) or a stack of them (..., k, k), each on its
     own. An eigendecomposition, not a Cholesky factor: the covariance of a collapsed set is
@@ -154,12 +160,11 @@ def roughen(particles: BodyState, covariance: np.ndarray, scale, floor: np.ndarr
         jitter[(x < box[0]) | (x > box[1]) | (y < box[2]) | (y > box[3])] = 0.0
     if math.isfinite(speed_limit):
         vx, vy = particles.velocity[:, 0], particles.velocity[:, 1]
-        faster = np.hypot(vx + jitter[:, 3], vy + jitter[:, 4]) > np.maximum(
-            np.hypot(vx, vy), speed_limit)
-        jitter[faster] = 0.0
+        jitter[past_limit(np.hypot(vx, vy), np.hypot(vx + jitter[:, 3], vy + jitter[:, 4]),
+                          speed_limit)] = 0.0
     if math.isfinite(spin_limit):
         spin = particles.angular_velocity
-        faster = np.abs(spin + jitter[:, 5]) > np.maximum(np.abs(spin), spin_limit)
+        faster = past_limit(spin, spin + jitter[:, 5], spin_limit)
         jitter[faster, 2] = jitter[faster, 5] = 0.0
     particles.position += jitter[:, 0:2]
     particles.angle += jitter[:, 2]

@@ -68,10 +68,10 @@ def compile_kernels() -> None:
     window = resample_move.FrameWindow(config.cameras)
     window.add(0.0, [on_screen] * len(config.cameras))
     turn = (state.angle, state.angular_velocity)
-    resample_move.log_likelihood_change(window, shapes, [0] * len(config.cameras),
+    resample_move.window_log_likelihood(window, shapes, [0] * len(config.cameras),
                                         camera.DEFAULT_FLOOR, 0.0, 1.0, simulator.gravity, 1,
                                         np.arange(len(state)), state.position, state.velocity,
-                                        turn, turn, state.shape, np.zeros(len(state)))
+                                        turn, state.shape, np.zeros(len(state)))
     _member_kernels(np.full(len(state), 1.0 / len(state)), state.angle, state.angular_velocity,
                     state.shape.astype(np.intp), np.ones(len(shapes)))
     weighted_state_covariance(state, np.full(len(state), 1.0 / len(state)))

@@ -1,7 +1,6 @@
 """The filter's move step: the window's likelihood the long way, the Metropolis-Hastings
 choice it drives, and the impacts that cut a member's window short."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -16,8 +15,9 @@ from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resample_move import (
     WINDOW_FRAMES,
     FrameWindow,
-    log_likelihood_change,
     moved_frames,
+    moved_steps,
+    window_log_likelihood,
 )
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState
@@ -43,27 +43,24 @@ def flight_frames(truth: BodyState, frames: int, rng, start=1.0):
     return window, body
 
 
-def window_change_the_long_way(window, members, proposed, current, now, exponent_now,
-                               flying_since, frames):
+def window_likelihood_the_long_way(window, members, now, exponent_now, flying_since, frames):
     """Each member flown back to each frame's stamp with the simulator, each on-screen reading
     weighed with the camera model, frame by frame."""
-    change = np.zeros(len(members))
+    total = np.zeros(len(members))
     for f in range(max(0, len(window) - frames), len(window)):
         stamp = window.stamps[f]
         weight = exponent_now if stamp == now else 1.0
-        for turn, sign in ((proposed, 1.0), (current, -1.0)):
-            bodies = members.copy()
-            bodies.angle[:], bodies.angular_velocity[:] = turn
-            SIMULATOR.fly(bodies, stamp - now)
-            for c, camera in enumerate(WORLD.cameras):
-                if not window.used[f, c]:
-                    continue
-                a, b = window.readings[f, c, :2]
-                log_l = camera_model.image_log_likelihood(
-                    SHAPES, bodies, camera, camera_model.CameraReading(True, a, b), FLOOR,
-                    ITERATIONS[c])
-                change += np.where(stamp >= flying_since, sign * weight * log_l, 0.0)
-    return change
+        bodies = members.copy()
+        SIMULATOR.fly(bodies, stamp - now)
+        for c, camera in enumerate(WORLD.cameras):
+            if not window.used[f, c]:
+                continue
+            a, b = window.readings[f, c, :2]
+            log_l = camera_model.image_log_likelihood(
+                SHAPES, bodies, camera, camera_model.CameraReading(True, a, b), FLOOR,
+                ITERATIONS[c])
+            total += np.where(stamp >= flying_since, weight * log_l, 0.0)
+    return total
 
 
 @settings(max_examples=25, deadline=None)
@@ -82,19 +79,19 @@ def test_the_window_likelihood_is_each_frames_likelihood_of_the_member_flown_bac
     members = BodyState.from_matrix(np.tile(now_truth.as_matrix(), (n, 1)))
     members.position += rng.normal(0, 0.01, (n, 2))
     members.velocity += rng.normal(0, 0.02, (n, 2))
+    members.angle += rng.normal(0, 0.2, n)
+    members.angular_velocity += rng.normal(0, 0.5, n)
     members.shape[:] = rng.integers(len(SHAPES), size=n)
-    current = (members.angle + rng.normal(0, 0.1, n), members.angular_velocity.copy())
-    proposed = (current[0] + rng.normal(0, 0.2, n), current[1] + rng.normal(0, 0.5, n))
     # Some members had an impact inside the window: their earlier frames do not count.
     flying_since = np.where(rng.random(n) < 0.3, window.stamps[rng.integers(len(window), size=n)],
                             -np.inf)
     rows = np.sort(rng.choice(n, size=n // 2, replace=False))
-    fast = log_likelihood_change(window, SHAPES, ITERATIONS, FLOOR, now, exponent_now,
+    fast = window_log_likelihood(window, SHAPES, ITERATIONS, FLOOR, now, exponent_now,
                                  SIMULATOR.gravity, frames, rows, members.position,
-                                 members.velocity, proposed, current, members.shape,
-                                 flying_since)
-    slow = window_change_the_long_way(window, members, proposed, current, now, exponent_now,
-                                      flying_since, frames)[rows]
+                                 members.velocity, (members.angle, members.angular_velocity),
+                                 members.shape, flying_since)
+    slow = window_likelihood_the_long_way(window, members, now, exponent_now, flying_since,
+                                          frames)[rows]
     assert np.allclose(fast, slow, rtol=1e-9, atol=1e-7), np.abs(fast - slow).max()
 
 
@@ -110,52 +107,75 @@ def test_clipped_and_missing_readings_are_left_out_of_the_window():
     assert len(window) == WINDOW_FRAMES
     assert moved_frames(10_000, 1_000) == 10 and moved_frames(10_000, 5_000) == 2
     assert moved_frames(10_000, 20_000) == 0
+    # Steps as the budget allows, at least one whenever the move weighs a frame.
+    assert moved_steps(10_000, 86, 10, 3) == 3 and moved_steps(10_000, 860, 10, 3) == 1
+    assert moved_steps(10_000, 400, 10, 3) == 2 and moved_steps(10_000, 8_000, 1, 3) == 1
 
 
-def test_a_move_keeps_the_jitter_the_recent_frames_agree_with():
-    """Members on the true flight but for their angle and spin, jittered about the truth's:
-    the move sends most of the far jitters back and keeps the near ones."""
+def members_jittered_about_a_flight(steps: int, count: int = 700, drawn_off: float = 0.0):
+    """A filter whose window holds 10 frames of an ellipse's flight, and ``count`` members on
+    that flight but for their angle and spin, drawn ``drawn_off`` times the jitter's spread
+    off the truth's and jittered: (filter, members, (angle, spin) as drawn, the members as
+    jittered, the truth's (angle, spin))."""
     rng = np.random.default_rng(3)
     truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5,
                                   [SHAPES.names.index("ellipse_0.75x0.33")])
-    pf = ParticleFilter(dataclasses.replace(EstimatorConfig(particle_count=700)), WORLD,
+    pf = ParticleFilter(EstimatorConfig(particle_count=count, move_steps=steps), WORLD,
                         SIMULATOR, rng)
-    track = JointTrack()
-    for k in range(400):
-        track.add(0.005 * k, 0.0, 0.0)
     pf.initialize(0.9, 0.0)
     body = truth.copy()
     for f in range(WINDOW_FRAMES):
         stamp = 1.0 + f * FRAME
         if f:
             SIMULATOR.fly(body, FRAME)
-        readings = [camera_model.observe(*(v[0] for v in camera_model.project(
-            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras]
-        pf.particles = BodyState.from_matrix(np.tile(body.as_matrix(), (len(pf.particles),
-                                                                        1)))
         pf.time = stamp
-        pf._window.add(stamp, readings)  # the frames the set would have seen
-    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (700, 1)))
+        pf._window.add(stamp, [camera_model.observe(*(v[0] for v in camera_model.project(
+            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras])
+    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (count, 1)))
+    true_turn = (kept.angle.copy(), kept.angular_velocity.copy())
+    kept.angle += drawn_off * rng.normal(0, 0.15, count)
+    kept.angular_velocity += drawn_off * rng.normal(0, 1.0, count)
     drawn = (kept.angle.copy(), kept.angular_velocity.copy())
-    kept.angle += rng.normal(0, 0.15, 700)
-    kept.angular_velocity += rng.normal(0, 1.0, 700)
+    kept.angle += rng.normal(0, 0.15, count)
+    kept.angular_velocity += rng.normal(0, 1.0, count)
+    return pf, kept, drawn, kept.copy(), true_turn
+
+
+def off_the_truth(turn, drawn):
+    """rms angle of the members ``turn`` off the truth's ``drawn`` over the window [rad]."""
+    tau = -np.arange(WINDOW_FRAMES) * FRAME
+    return np.sqrt(np.mean((turn.angle[:, None] + turn.angular_velocity[:, None] * tau
+                            - (drawn[0][:, None] + drawn[1][:, None] * tau)) ** 2))
+
+
+def test_a_move_keeps_the_jitter_the_recent_frames_agree_with():
+    """The move's first step sends the far jitters back and keeps most of the near ones
+    (over 10 frames of two cameras a jitter of a quarter of the spread costs a few nats)."""
+    pf, kept, drawn, before, _ = members_jittered_about_a_flight(steps=1)
     jitter = np.hypot(kept.angle - drawn[0], 0.1 * (kept.angular_velocity - drawn[1]))
-    before = kept.copy()
-    pf._move(kept, drawn, np.full(700, -np.inf), np.ones(len(SHAPES), bool), 1.0)
+    pf._move(kept, drawn, np.full(len(kept), -np.inf), np.ones(len(SHAPES), bool), 1.0)
     stayed = kept.angle == before.angle
     back = kept.angle == drawn[0]
     assert np.all(stayed | back)
     near, far = jitter < np.quantile(jitter, 0.25), jitter > np.quantile(jitter, 0.75)
-    assert stayed[near].mean() > 0.7 and stayed[far].mean() < 0.4, (
+    assert stayed[near].mean() > 0.45 and stayed[far].mean() < 0.2, (
         stayed[near].mean(), stayed[far].mean())
-
-    def off_the_truth(turn):  # rms angle off the truth's over the window [rad]
-        tau = -np.arange(WINDOW_FRAMES) * FRAME
-        return np.sqrt(np.mean((turn.angle[:, None] + turn.angular_velocity[:, None] * tau
-                                - (drawn[0][:, None] + drawn[1][:, None] * tau)) ** 2))
-
-    assert off_the_truth(kept) < 0.7 * off_the_truth(before)
+    assert off_the_truth(kept, drawn) < 0.7 * off_the_truth(before, drawn)
     assert np.array_equal(kept.position, before.position)  # the centres stay where they were
+
+
+def test_further_steps_of_the_move_bring_the_members_nearer_the_flight_they_see():
+    """Steps after the first propose each member another member's jitter with a random sign.
+    Members drawn off the true angle track (as a small set's are) and jittered: from the same
+    first step, two more bring them nearer it, the centres where they were."""
+    moved = {}
+    for steps in (1, 3):  # 200 members: the budget allows the three steps
+        pf, kept, drawn, before, truth = members_jittered_about_a_flight(steps, count=200,
+                                                                         drawn_off=1.0)
+        pf._move(kept, drawn, np.full(len(kept), -np.inf), np.ones(len(SHAPES), bool), 1.0)
+        assert np.array_equal(kept.position, before.position)
+        moved[steps] = off_the_truth(kept, truth)
+    assert moved[3] < 0.85 * moved[1], moved
 
 
 def test_predicting_through_an_impact_marks_only_the_particles_struck():
