@@ -55,7 +55,12 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import BatConfig
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.state import BodyState
-from planar_batting_ros.planning.strike import planning_limits
+from planar_batting_ros.planning.strike import (
+    FEASIBILITY_TOLERANCE,
+    MIN_DURATION,
+    planning_limits,
+    reachable_angles,
+)
 
 MISS_COST = 100.0  # [m^2] cost of an action whose object never meets the bat (10 m from goal)
 REACH_MARGIN = 0.02  # [s] the strike must be reachable this much before the contact
@@ -278,44 +283,24 @@ def _cannot_improve(state: BodyState, closest: np.ndarray, contacted: np.ndarray
 
 # -- feasibility ------------------------------------------------------------------------------
 
-def minimum_time(theta0, rate0, theta1, rate1, acceleration: float) -> np.ndarray:
-    """Shortest time [s] from (theta0, rate0) to (theta1, rate1) with |theta''| <= a
-    (bang-bang; rate and angle limits aside). Arrays broadcast."""
-    theta0, rate0, theta1, rate1 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
-                                                         (theta0, rate0, theta1, rate1)))
-    a = acceleration
-    d = theta1 - theta0
-    mean_square = 0.5 * (rate0 ** 2 + rate1 ** 2)
-    best = np.full(d.shape, np.inf)
-    for sign in (1.0, -1.0):
-        # accelerate with sign * a to the switch rate, then decelerate to rate1
-        square = sign * a * d + mean_square
-        with np.errstate(invalid="ignore"):
-            switch = sign * np.sqrt(np.where(square >= 0, square, np.nan))
-        valid = (square >= 0) & (sign * switch >= sign * rate0 - 1e-12) & (
-            sign * switch >= sign * rate1 - 1e-12)
-        duration = sign * (2 * switch - rate0 - rate1) / a
-        best = np.where(valid & (duration < best), duration, best)
-    return best
-
-
 def reachable(theta0: float, rate0: float, angle, rate, duration, bat: BatConfig) -> np.ndarray:
-    """(M,) bool: the joint can be at (angle, rate) after ``duration`` [s], still brake before
-    its angle limits after it (the invariant :class:`JointFollower` keeps), and have come to
-    that rate from rest within them (conservative: a joint already moving that way needs no
-    such run-up; :func:`planar_batting_ros.planning.strike.is_feasible` is the exact test)."""
+    """(M,) bool: from (``theta0``, ``rate0``) the joint can be at (``angle``, ``rate``)
+    ``REACH_MARGIN`` before ``duration`` [s] has passed, within all its limits: the exact
+    envelope (:func:`planar_batting_ros.planning.strike.reachable_angles`) that the
+    controller's :func:`~planar_batting_ros.planning.strike.is_feasible` tests.
+
+    It was a bang-bang minimum time, which leaves the velocity limit out: the planner chose
+    strikes the arm could not make (from rest at 0.4654 rad, -0.2877 rad at 0.98 rad/s 1.24 s
+    later, down past the target and back up), and the controller struck the nearest reachable
+    state instead."""
     angle, rate, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float)
                                                   for v in (angle, rate, duration)))
-    a = bat.acceleration_limit
-    braking = rate * np.abs(rate) / (2 * a)
-    within = ((np.abs(rate) <= bat.velocity_limit + 1e-9)
-              & (angle + braking <= bat.angle_max + 1e-9)
-              & (angle + braking >= bat.angle_min - 1e-9)
-              & (angle - braking <= bat.angle_max + 1e-9)
-              & (angle - braking >= bat.angle_min - 1e-9))
+    available = duration - REACH_MARGIN
     with np.errstate(invalid="ignore"):
-        in_time = minimum_time(theta0, rate0, angle, rate, a) <= duration - REACH_MARGIN
-    return within & in_time & np.isfinite(duration)
+        in_time = np.isfinite(available) & (available >= MIN_DURATION)
+    low, high = reachable_angles(bat, np.where(in_time, available, 1.0), theta0, rate0, rate)
+    tolerance = FEASIBILITY_TOLERANCE
+    return in_time & (low - tolerance <= angle) & (angle <= high + tolerance)
 
 
 # -- the search -------------------------------------------------------------------------------

@@ -11,7 +11,13 @@ from scipy.optimize import minimize
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.rig import DRAIN, IMPACT_BAT, SimulatedRig
-from planar_batting_ros.planning.batting import POLISH_TOLERANCES, minimize_in_lockstep
+from planar_batting_ros.planning import strike
+from planar_batting_ros.planning.batting import (
+    POLISH_TOLERANCES,
+    REACH_MARGIN,
+    minimize_in_lockstep,
+    reachable,
+)
 from planar_batting_ros.planning.controller import BatController
 from planar_batting_ros.planning.planner import Planner
 
@@ -106,3 +112,27 @@ def test_the_lockstep_polish_finds_what_each_nelder_mead_finds_alone(seed, rows,
     assert np.all(evaluated <= max(evaluations, 3) + 1)
     assert len(batches) <= max(evaluations - 2, 1)
 
+
+
+LIMITS = strike.planning_limits(WorldConfig().bat)
+
+
+@settings(max_examples=300, deadline=None)
+@given(theta=st.floats(LIMITS.angle_min, LIMITS.angle_max),
+       rate=st.floats(-LIMITS.velocity_limit, LIMITS.velocity_limit),
+       angle=st.floats(LIMITS.angle_min, LIMITS.angle_max),
+       target_rate=st.floats(-1.1 * LIMITS.velocity_limit, 1.1 * LIMITS.velocity_limit),
+       duration=st.floats(0.0, 2.5))
+def test_the_planner_only_counts_strikes_the_controller_can_make(theta, rate, angle,
+                                                                 target_rate, duration):
+    """A strike the planner's search counts as reachable is one the controller finds feasible
+    at its time (it would otherwise strike the nearest reachable state instead), and it is
+    reachable REACH_MARGIN early. Among the counterexamples of a bang-bang minimum time: from
+    rest at 0.4654 rad, -0.2877 rad at 0.98 rad/s 1.24 s later needs more than the velocity
+    limit."""
+    ok = bool(reachable(theta, rate, angle, target_rate, duration, LIMITS))
+    assert ok == strike.is_feasible(LIMITS, 0.0, theta, rate, duration - REACH_MARGIN, angle,
+                                    target_rate)
+    if ok:
+        assert strike.is_feasible(LIMITS, 0.0, theta, rate, duration, angle, target_rate)
+    assert not reachable(0.4654, 0.0, -0.2877, 0.9802, 1.241, LIMITS)
