@@ -55,12 +55,7 @@ from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import BatConfig
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.state import BodyState
-from planar_batting_ros.planning.strike import (
-    FEASIBILITY_TOLERANCE,
-    MIN_DURATION,
-    planning_limits,
-    reachable_angles,
-)
+from planar_batting_ros.planning.strike import planning_limits, within_reach
 
 MISS_COST = 100.0  # [m^2] cost of an action whose object never meets the bat (10 m from goal)
 REACH_MARGIN = 0.02  # [s] the strike must be reachable this much before the contact
@@ -285,22 +280,16 @@ def _cannot_improve(state: BodyState, closest: np.ndarray, contacted: np.ndarray
 
 def reachable(theta0: float, rate0: float, angle, rate, duration, bat: BatConfig) -> np.ndarray:
     """(M,) bool: from (``theta0``, ``rate0``) the joint can be at (``angle``, ``rate``)
-    ``REACH_MARGIN`` before ``duration`` [s] has passed, within all its limits: the exact
-    envelope (:func:`planar_batting_ros.planning.strike.reachable_angles`) that the
-    controller's :func:`~planar_batting_ros.planning.strike.is_feasible` tests.
+    ``REACH_MARGIN`` before ``duration`` [s] has passed, within all its limits: the test the
+    controller makes (:func:`planar_batting_ros.planning.strike.is_feasible`), for every
+    rollout at once.
 
     It was a bang-bang minimum time, which leaves the velocity limit out: the planner chose
     strikes the arm could not make (from rest at 0.4654 rad, -0.2877 rad at 0.98 rad/s 1.24 s
     later, down past the target and back up), and the controller struck the nearest reachable
     state instead."""
-    angle, rate, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float)
-                                                  for v in (angle, rate, duration)))
-    available = duration - REACH_MARGIN
-    with np.errstate(invalid="ignore"):
-        in_time = np.isfinite(available) & (available >= MIN_DURATION)
-    low, high = reachable_angles(bat, np.where(in_time, available, 1.0), theta0, rate0, rate)
-    tolerance = FEASIBILITY_TOLERANCE
-    return in_time & (low - tolerance <= angle) & (angle <= high + tolerance)
+    return within_reach(bat, np.asarray(duration, dtype=float) - REACH_MARGIN, theta0, rate0,
+                        angle, rate)
 
 
 # -- the search -------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ Interface (what the planner and the bat controller build on)
   reaches the nearest state that can (``trajectory.feasible`` is False and ``trajectory.target``
   says what it reaches instead).
 - :func:`is_feasible` (same arguments) -> bool: can the target be reached exactly?
+  :func:`within_reach` is the same test for many targets at once.
 - :func:`reachable_angles` ``(config, duration, theta, rate, strike_rates)`` -> ``(low, high)``:
   for each final rate, the interval of final angles the joint can reach in ``duration`` within
   its limits (empty where ``low > high``): a planner can keep its grid of actions feasible.
@@ -255,11 +256,23 @@ def is_feasible(config: BatConfig, now: float, theta: float, rate: float, strike
     """Can the joint be at ``(strike_angle, strike_rate)`` [rad, rad/s] at ``strike_time`` [s],
     from ``(theta, rate)`` at ``now``, within its limits? Exact for the double integrator."""
     values = (now, theta, rate, strike_time, strike_angle, strike_rate)
-    if not all(map(math.isfinite, values)) or strike_time - now < MIN_DURATION:
+    if not all(map(math.isfinite, values)):
         return False
-    low, high = reachable_angles(config, strike_time - now, theta, rate, [strike_rate])
+    return bool(within_reach(config, strike_time - now, theta, rate, [strike_angle],
+                             [strike_rate])[0])
+
+
+def within_reach(config: BatConfig, duration, theta: float, rate: float, strike_angles,
+                 strike_rates) -> np.ndarray:
+    """(M,) bool: :func:`is_feasible` for M targets, each ``duration`` [s] (one, or (M,)) from
+    ``(theta, rate)``; a duration below MIN_DURATION or not finite is not in time."""
+    angle, rate1, duration = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
+                                                   (strike_angles, strike_rates, duration)))
+    with np.errstate(invalid="ignore"):
+        in_time = np.isfinite(duration) & (duration >= MIN_DURATION)
+    low, high = reachable_angles(config, np.where(in_time, duration, 1.0), theta, rate, rate1)
     tol = FEASIBILITY_TOLERANCE
-    return bool(low[0] - tol <= strike_angle <= high[0] + tol)
+    return in_time & (low - tol <= angle) & (angle <= high + tol)
 
 
 def _nearest_reachable(config: BatConfig, duration: float, theta0: float, rate0: float,
