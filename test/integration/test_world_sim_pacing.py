@@ -98,10 +98,13 @@ def test_an_idle_planner_without_beliefs_lets_sim_time_go_on_a_frame_at_a_time(r
         "-p", "wait_for_subscribers:=[/clock=2]"])
     assert rclpy_node.spin_until(lambda: clocks and clocks[-1] >= LEAD - REACHED,
                                  timeout=120), ros_graph.report()
+    # Four releases, a grace period each, the first of them begun before this process saw
+    # sim time at the lead (as much as 0.45 s before on a loaded machine): at least three
+    # whole ones. Two frames a release, or a release after half the grace, take two.
     started = time.monotonic()
-    assert rclpy_node.spin_until(lambda: clocks[-1] >= 3 * LEAD - REACHED, timeout=60), (
+    assert rclpy_node.spin_until(lambda: clocks[-1] >= 5 * LEAD - REACHED, timeout=60), (
         clocks[-1], ros_graph.report())
-    assert time.monotonic() - started >= 2 * IDLE_PACER_GRACE - IDLE_STATUS_PERIOD
+    assert time.monotonic() - started >= 3 * IDLE_PACER_GRACE
     # The statuses that released the clock may still wait in this node's queue behind the
     # clock's messages (CI once found none taken yet when the clock had got there).
     assert rclpy_node.spin_until(lambda: statuses, timeout=10), ros_graph.report()
