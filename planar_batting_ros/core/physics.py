@@ -316,6 +316,7 @@ class Simulator:
         table, max_rate, max_acceleration = bat.bounds()
         if len(table) not in (1, len(state)):  # compiled code does not check its indices
             raise ValueError(f"a bat per body needs {len(state)} motions, got {len(table)}")
+        _check_finite(state)
         duration = float(bat.duration)
         body, feature = candidate_pairs(self._geometry, state.position, state.velocity,
                                         state.shape, float(cfg.drain_height), duration,
@@ -348,3 +349,23 @@ class Simulator:
         for t0, t1 in zip(edges[:-1], edges[1:]):
             struck[self.step(state, track.motion(t0, t1), rng, noise_stddev).impacts.body] = True
         return struck
+
+
+def _check_finite(state: BodyState) -> None:
+    """ValueError naming the first body whose state is NaN or infinite: the compiled step
+    carries such a state on silently (and a non-finite contact once raised numba's
+    ZeroDivisionError from deep in it), so a bug upstream would surface far from its cause."""
+    # One sum is non-finite exactly when a term is (or when the sum overflows, which the
+    # row test then clears): a pass over each array instead of a copy of all of them.
+    if math.isfinite(state.position.sum() + state.velocity.sum() + state.angle.sum()
+                     + state.angular_velocity.sum()):
+        return
+    bad = ~(np.isfinite(state.position).all(axis=1) & np.isfinite(state.velocity).all(axis=1)
+            & np.isfinite(state.angle) & np.isfinite(state.angular_velocity))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"Simulator.step: body {i} of {len(state)} has a non-finite state "
+                         f"(position {state.position[i].tolist()}, angle "
+                         f"{float(state.angle[i])!r}, velocity {state.velocity[i].tolist()}, "
+                         f"angular velocity {float(state.angular_velocity[i])!r}); "
+                         f"{int(bad.sum())} such bodies")

@@ -637,3 +637,26 @@ def test_a_bat_per_body_must_have_one_motion_per_body():
     bat = BatMotion(np.zeros(2), np.ones(2), np.full(2, 0.02), np.ones(2), 0.02)
     with pytest.raises(ValueError, match="3 motions, got 2"):
         sim.step(state, bat, noise_stddev=0.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_body_with_a_non_finite_state_is_named_before_any_step(seed):
+    """A NaN or infinity in any of the six coordinates of any body, near the bat or in open
+    flight, is refused with the first such body's index, and no body moves: the compiled step
+    would carry it on silently."""
+    rng = np.random.default_rng(seed)
+    sim, n = simulator(), 12
+    near_the_bat = rng.random(n) < 0.5
+    x = np.where(near_the_bat, rng.uniform(1.0, 5.0, n), rng.uniform(2.0, 6.0, n))
+    y = np.where(near_the_bat, rng.uniform(0.3, 0.5, n), rng.uniform(4.0, 6.0, n))
+    state = BodyState.from_arrays(x, y, rng.uniform(-3, 3, n), rng.normal(0, 1, n),
+                                  rng.normal(0, 1, n), rng.normal(0, 1, n),
+                                  rng.integers(len(SHAPES), size=n))
+    bad = np.sort(rng.choice(n, size=rng.integers(1, 4), replace=False))
+    matrix = state.as_matrix()
+    matrix[bad, rng.integers(6, size=len(bad))] = rng.choice([np.nan, np.inf, -np.inf],
+                                                             size=len(bad))
+    state, before = BodyState.from_matrix(matrix), BodyState.from_matrix(matrix)
+    with pytest.raises(ValueError, match=rf"body {bad[0]} of {n} has a non-finite state"):
+        sim.step(state, BatMotion.hold(0.0, 0.005), noise_stddev=0.0)
+    np.testing.assert_array_equal(state.as_matrix(), before.as_matrix())
