@@ -68,7 +68,9 @@ the members part, as their outlines touch differently. One update,
      angle and spin it was drawn with. The jitter is process noise the flight does not have,
      and without the move a wrong outline followed the silhouettes along an angle track no
      flight has. ``move_steps`` above 1 adds steps of the same target where the window has a
-     reading to weigh;
+     reading to weigh. A last step walks each member's spin (``spin_walk``), weighed by the
+     window and by older frames 2 s back: a shape collapsed onto one member had no spread of
+     spin left to find the true one with;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -102,9 +104,11 @@ from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resample_move import (
     MOVED_SHAPE_SHARE,
+    OLDER_FRAME_GAP,
     FrameWindow,
     moved_frames,
     moved_steps,
+    walk_fits,
     window_log_likelihood,
 )
 from planar_batting_ros.core.resampling import SCHEMES
@@ -189,6 +193,8 @@ PARAMETERS = {
                     0, 10_000_000),
     "move_steps": ("most Metropolis-Hastings steps of the move step, as its budget allows",
                    1, 100),
+    "spin_walk": ("stddev of the move's random walk on each member's spin (0: none) [rad/s]",
+                  0.0, 10.0),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
 
@@ -231,6 +237,10 @@ class EstimatorConfig:
     # (one step at N = 2,000 while two shapes or more are in play), but Table I's closed-loop
     # passes fell with them (doc/estimation.md, first section): the filter serves batting.
     move_steps: int = 1
+    # A last step of the move: each member's spin by a random walk of this scale, weighed by
+    # the window and by older frames 2 s back (resample_move). A collapsed shape's own kernel
+    # has no spread left, and its spin stayed where its first survivor had it.
+    spin_walk: float = 0.3
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
@@ -353,7 +363,7 @@ class ParticleFilter:
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
         self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
-        self._window = FrameWindow(self.cameras)
+        self._window = FrameWindow(self.cameras, older_gap=OLDER_FRAME_GAP)
         self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -572,18 +582,30 @@ class ParticleFilter:
         member of the ``moved_shapes`` (S,) bool keeps its jittered angle and spin with the
         Metropolis-Hastings probability of the window's frames, else goes back to
         ``drawn_turn`` (angle, spin) as drawn; then further steps propose, for each member,
-        the jitter of a member of its shape drawn at random, with a random sign."""
+        the jitter of a member of its shape drawn at random, with a random sign; then its spin
+        walks (``spin_walk``), weighed by the older frames as well."""
         config = self.config
         rows = np.flatnonzero(moved_shapes[kept.shape])
         frames = moved_frames(config.move_budget, len(rows))
         if not frames or not len(self._window) or config.roughening == 0:
             return
 
-        def log_likelihood(turn):
+        def log_likelihood(turn, window=self._window):
             return window_log_likelihood(
-                self._window, self.shapes, self.projection_iterations, config.likelihood_floor,
+                window, self.shapes, self.projection_iterations, config.likelihood_floor,
                 self.time, applied, self.simulator.gravity, frames, rows, kept.position,
                 kept.velocity, turn, kept.shape, flying_since)
+
+        def step(angle, spin, current, target=log_likelihood):
+            """One Metropolis-Hastings step to the members' proposed (angle, spin) (arrays over
+            the set); returns their target's log-likelihood after it."""
+            proposed = target((angle, spin))
+            # As roughening's: no spin past the limit and past the member's own.
+            keep = (np.log(self.rng.random(len(rows))) < proposed - current) & ~past_limit(
+                kept.angular_velocity[rows], spin[rows], self._spin_limit)
+            kept.angle[rows[keep]] = angle[rows[keep]]
+            kept.angular_velocity[rows[keep]] = spin[rows[keep]]
+            return np.where(keep, proposed, current)
 
         jitter = [(kept.angle - drawn_turn[0])[rows],
                   (kept.angular_velocity - drawn_turn[1])[rows]]
@@ -593,11 +615,13 @@ class ParticleFilter:
         kept.angle[rows[back]] = drawn_turn[0][rows[back]]
         kept.angular_velocity[rows[back]] = drawn_turn[1][rows[back]]
         current = np.where(back, current, proposed)
-        shape = kept.shape[rows]
         # Without a reading on the screen the target is flat, and further steps would only
         # spread the angles and spins (as the object out of sight is resampled at each frame).
+        if not self._window.used[-frames:].any():
+            return
+        shape = kept.shape[rows]
         steps = moved_steps(config.move_budget, len(rows), frames, config.move_steps)
-        for _ in range(steps - 1 if self._window.used[-frames:].any() else 0):
+        for _ in range(steps - 1):
             donors = np.arange(len(rows))
             for k in np.flatnonzero(moved_shapes):
                 own = np.flatnonzero(shape == k)
@@ -606,13 +630,33 @@ class ParticleFilter:
             angle, spin = kept.angle.copy(), kept.angular_velocity.copy()
             angle[rows] += sign * jitter[0][donors]
             spin[rows] += sign * jitter[1][donors]
-            proposed = log_likelihood((angle, spin))
-            # As roughening's: no spin past the limit and past the member's own.
-            keep = (np.log(self.rng.random(len(rows))) < proposed - current) & ~past_limit(
-                kept.angular_velocity[rows], spin[rows], self._spin_limit)
-            kept.angle[rows[keep]] = angle[rows[keep]]
-            kept.angular_velocity[rows[keep]] = spin[rows[keep]]
-            current = np.where(keep, proposed, current)
+            current = step(angle, spin, current)
+        # Its cost as though the older frames were all there: whether a set walks depends on
+        # its size and the budget, not on how long the run has gone.
+        if config.spin_walk > 0 and walk_fits(config.move_budget, len(rows), frames,
+                                              min(frames, self._window.older.capacity), steps):
+            self._walk_spins(kept, rows, frames, current, log_likelihood, step)
+
+    def _walk_spins(self, kept: BodyState, rows: np.ndarray, frames: int, current,
+                    log_likelihood, step) -> None:
+        """The move's last step: each member's spin by a Gaussian random walk of
+        ``spin_walk``, its angle held at the middle of the window (where the window's frames
+        pin it), weighed by the window and by the window's older frames: ten frames 0.18 s
+        apart pin a spin to a few tenths of a rad/s only, and a walk they alone weighed
+        spread the spins that far (Table I fell by a third); the older frames, 0.2 s apart and
+        2 s back, hold them about as the flight does."""
+        older = self._window.older
+
+        def flight_log_likelihood(turn):
+            return log_likelihood(turn) + log_likelihood(turn, older)
+
+        current = current + log_likelihood((kept.angle, kept.angular_velocity), older)
+        lever = 0.5 * (self.time - self._window.stamps[-min(frames, len(self._window))])
+        delta = self.config.spin_walk * self.rng.standard_normal(len(rows))
+        angle, spin = kept.angle.copy(), kept.angular_velocity.copy()
+        angle[rows] += delta * lever
+        spin[rows] += delta
+        step(angle, spin, current, flight_log_likelihood)
 
     def _roughen(self, particles: BodyState, covariance: np.ndarray, own: np.ndarray) -> None:
         """Jitter with Silverman's bandwidth for G hypotheses in six dimensions,

@@ -30,12 +30,27 @@ true shape's lost to a wrong one's that happened to fit: below 0.01 on the true 
 after 17 of 40 serves (seeds 0-19). Three steps brought that to 7, but the planner batted
 worse on them (doc/estimation.md, first section).
 
+The last step walks the spin: each member's spin plus a Gaussian of the filter's
+``spin_walk`` (0.3 rad/s), its angle held at the window's middle, weighed by the window and by
+its older frames, those that left it, one every :data:`OLDER_FRAME_GAP` and 2 s back at most.
+A shape collapsed onto one member has no spread of its own left, and every jitter and donor
+of its members is zero: its spin stays where its first survivor had it. At N = 200 seed 1's
+first serve, an ellipse with spin -0.11 rad/s, was held at -0.9 rad/s from 0.3 s; its outline
+drifted off the silhouettes at 0.8 rad/s until the egg took over at 1.1 s, in flight. With the
+walk, 75 % of serves (seeds 0-19) had 0.9 on the true shape 3 s after the serve, against
+47.5 %. The older frames hold it: ten frames 0.18 s apart pin a spin to some 0.3 rad/s, a walk
+that they alone weighed spread the members' spins to 0.6 rad/s, and Table I fell by a third;
+with the older frames the spins' spread is 0.3 rad/s and Table I was kept (doc/estimation.md,
+first section).
+
 Cost: a member-frame is one image per camera for each of the two angles of the first step;
-each further step images only its proposal. The window is the last :data:`WINDOW_FRAMES`
-frames, shortened to what the filter's ``move_budget`` allows for the members it moves (every
-member of a shape with :data:`MOVED_SHAPE_SHARE` of the posterior or more: the others'
-outlines no longer explain the readings, and moving them changes nothing the belief shows),
-and the steps are as many of the filter's ``move_steps`` as the budget then allows.
+each further step images only its proposal, the walk its proposal in as many older frames.
+The window is the last :data:`WINDOW_FRAMES` frames, shortened to what the filter's
+``move_budget`` allows for the members it moves (every member of a shape with
+:data:`MOVED_SHAPE_SHARE` of the posterior or more: the others' outlines no longer explain the
+readings, and moving them changes nothing the belief shows), and the steps are as many of the
+filter's ``move_steps`` as the budget then allows; the walk, when the budget has room for it
+after them (at N = 200, not at N = 2,000: there it doubled the p95 latency in the graph).
 """
 
 from __future__ import annotations
@@ -58,15 +73,20 @@ from planar_batting_ros.core.flight import ballistic
 from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
 
 WINDOW_FRAMES = 10
+# [s] between the older frames the spin's walk weighs: WINDOW_FRAMES of them reach 2 s back.
+OLDER_FRAME_GAP = 0.2
 MOVED_SHAPE_SHARE = 0.01
 # Members from which the window's likelihood runs on all cores (see parallel_rows).
 PARALLEL_MEMBERS = 256
 
 
 class FrameWindow:
-    """The last frames' on-screen readings, as the move's kernel takes them."""
+    """The last frames' on-screen readings, as the move's kernel takes them. With
+    ``older_gap`` [s], the frames that leave it are kept too, one every ``older_gap`` at most,
+    the last ``capacity`` of them, as the window :attr:`older` (None without)."""
 
-    def __init__(self, cameras: tuple[CameraConfig, ...], capacity: int = WINDOW_FRAMES):
+    def __init__(self, cameras: tuple[CameraConfig, ...], capacity: int = WINDOW_FRAMES,
+                 older_gap: float | None = None):
         self.cameras = cameras
         self.capacity = capacity
         c = len(cameras)
@@ -75,6 +95,8 @@ class FrameWindow:
         self.stamps = np.zeros(0)
         self.readings = np.zeros((0, c, 3))  # (a, b, outlier density q) per frame and camera
         self.used = np.zeros((0, c), dtype=np.bool_)
+        self.older_gap = older_gap
+        self.older = None if older_gap is None else FrameWindow(cameras, capacity)
 
     def __len__(self) -> int:
         return len(self.stamps)
@@ -82,6 +104,8 @@ class FrameWindow:
     def clear(self) -> None:
         self.stamps, self.readings, self.used = (a[:0] for a in (self.stamps, self.readings,
                                                                  self.used))
+        if self.older is not None:
+            self.older.clear()
 
     def add(self, stamp: float, readings: list[CameraReading | None]) -> None:
         """Append a frame (one reading or None per camera), dropping the oldest past the
@@ -93,6 +117,13 @@ class FrameWindow:
                 a, b = float(reading.u_min), float(reading.u_max)
                 row[0, k] = a, b, math.exp(outlier_log_density(True, a, b, camera))
                 used[0, k] = True
+        self._append(stamp, row, used)
+
+    def _append(self, stamp: float, row: np.ndarray, used: np.ndarray) -> None:
+        older = self.older
+        if older is not None and len(self) == self.capacity and (
+                not len(older) or self.stamps[0] - older.stamps[-1] >= self.older_gap - 1e-9):
+            older._append(self.stamps[0], self.readings[:1], self.used[:1])
         keep = slice(-self.capacity, None)
         self.stamps = np.append(self.stamps, stamp)[keep]
         self.readings = np.concatenate([self.readings, row])[keep]
@@ -172,3 +203,10 @@ def moved_steps(budget: int, members: int, frames: int, steps: int) -> int:
     members over ``frames`` frames within ``budget`` member-frames, a step costing at most
     ``members * frames``."""
     return max(1, min(steps, budget // max(members * frames, 1)))
+
+
+def walk_fits(budget: int, members: int, frames: int, older_frames: int, steps: int) -> bool:
+    """Whether the spin's walk of ``members`` members still fits in ``budget`` member-frames
+    after ``steps`` steps over ``frames`` frames: it weighs its proposal in the window and in
+    ``older_frames`` older frames, and the members' present state in those older frames."""
+    return members * (steps * frames + frames + 2 * older_frames) <= budget

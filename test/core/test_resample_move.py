@@ -13,10 +13,12 @@ from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
 from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resample_move import (
+    OLDER_FRAME_GAP,
     WINDOW_FRAMES,
     FrameWindow,
     moved_frames,
     moved_steps,
+    walk_fits,
     window_log_likelihood,
 )
 from planar_batting_ros.core.shapes import ShapeCatalog
@@ -110,6 +112,70 @@ def test_clipped_and_missing_readings_are_left_out_of_the_window():
     # Steps as the budget allows, at least one whenever the move weighs a frame.
     assert moved_steps(10_000, 86, 10, 3) == 3 and moved_steps(10_000, 860, 10, 3) == 1
     assert moved_steps(10_000, 400, 10, 3) == 2 and moved_steps(10_000, 8_000, 1, 3) == 1
+    # The spin's walk after them: N = 200's 196 members fit, N = 2,000's 286 of a shape not.
+    assert walk_fits(10_000, 196, 10, 10, 1) and not walk_fits(10_000, 286, 10, 10, 1)
+    assert walk_fits(10_000, 286, 10, 0, 1) and not walk_fits(10_000, 196, 10, 10, 3)
+
+
+def test_the_older_frames_are_those_that_left_the_window_one_per_gap():
+    window = FrameWindow(WORLD.cameras, older_gap=OLDER_FRAME_GAP)
+    readings = [camera_model.CameraReading(True, -0.1, 0.1)] * len(WORLD.cameras)
+    stamps = 0.5 + FRAME * np.arange(200)
+    for stamp in stamps:
+        window.add(stamp, readings)
+    older = window.older
+    assert np.array_equal(window.stamps, stamps[-WINDOW_FRAMES:])
+    assert len(older) == WINDOW_FRAMES and older.stamps[-1] < window.stamps[0]
+    assert np.all(np.diff(older.stamps) >= OLDER_FRAME_GAP - 1e-9)
+    # Each is the first frame to leave the window once the gap had passed since the last.
+    assert np.all(np.diff(older.stamps) < OLDER_FRAME_GAP + FRAME - 1e-9)
+    assert older.used.all() and np.allclose(older.readings[:, :, :2], [-0.1, 0.1])
+    window.clear()
+    assert len(window) == 0 and len(older) == 0
+
+
+def members_spun_wrong_on_a_long_flight(spin_off: float, walk: float, moves: int = 10,
+                                        older: bool = True):
+    """200 members of an ellipse on its flight of 2.2 s but for their spin, each off the
+    truth's by ``spin_off`` [rad/s] (a shape collapsed onto one member: no jitter, no spread),
+    moved ``moves`` times (as after that many resamplings) with the spin's walk ``walk``
+    [rad/s], the window's older frames weighed or (``older`` False) dropped. Returns each
+    member's spin less the truth's."""
+    rng = np.random.default_rng(5)
+    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
+                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    pf = ParticleFilter(EstimatorConfig(particle_count=200, spin_walk=walk), WORLD, SIMULATOR,
+                        rng)
+    pf.initialize(0.9, 0.0)
+    body = truth.copy()
+    for f in range(110):
+        stamp = 1.0 + f * FRAME
+        if f:
+            SIMULATOR.fly(body, FRAME)
+        pf.time = stamp
+        pf._window.add(stamp, [camera_model.observe(*(v[0] for v in camera_model.project(
+            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras])
+    if not older:
+        pf._window.older.clear()
+    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (200, 1)))
+    kept.angular_velocity += spin_off
+    for _ in range(moves):
+        drawn = (kept.angle.copy(), kept.angular_velocity.copy())
+        pf._move(kept, drawn, np.full(len(kept), -np.inf), np.ones(len(SHAPES), bool), 1.0)
+    assert np.array_equal(kept.position, np.tile(body.position, (200, 1)))
+    return kept.angular_velocity - body.angular_velocity[0]
+
+
+def test_the_spins_walk_finds_a_collapsed_shapes_true_spin_and_stays_there():
+    """A shape collapsed onto one member keeps its spin: no jitter, and every donor's is zero.
+    The walk brings it from 0.8 rad/s off to the flight's; members at the true spin stay
+    nearer it with the older frames weighed than with the window alone."""
+    assert np.allclose(members_spun_wrong_on_a_long_flight(0.8, walk=0.0), 0.8, atol=1e-12)
+    found = np.abs(members_spun_wrong_on_a_long_flight(0.8, walk=0.3))
+    assert np.median(found) < 0.25, np.median(found)
+    held, alone = (np.sqrt(np.mean(members_spun_wrong_on_a_long_flight(
+        0.0, walk=0.3, older=older) ** 2)) for older in (True, False))
+    assert held < 0.6 * alone, (held, alone)
 
 
 def members_jittered_about_a_flight(steps: int, count: int = 700, drawn_off: float = 0.0):
@@ -120,8 +186,9 @@ def members_jittered_about_a_flight(steps: int, count: int = 700, drawn_off: flo
     rng = np.random.default_rng(3)
     truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5,
                                   [SHAPES.names.index("ellipse_0.75x0.33")])
-    pf = ParticleFilter(EstimatorConfig(particle_count=count, move_steps=steps), WORLD,
-                        SIMULATOR, rng)
+    # Without the spin's walk: these are the first step's and the donors' tests.
+    pf = ParticleFilter(EstimatorConfig(particle_count=count, move_steps=steps, spin_walk=0.0),
+                        WORLD, SIMULATOR, rng)
     pf.initialize(0.9, 0.0)
     body = truth.copy()
     for f in range(WINDOW_FRAMES):
