@@ -235,7 +235,8 @@ class EstimatorConfig:
     move_budget: int = 10_000
     # Steps of the move within that budget. Three pass the N = 200 log score and ellipse rows
     # (one step at N = 2,000 while two shapes or more are in play), but Table I's closed-loop
-    # passes fell with them (doc/estimation.md, first section): the filter serves batting.
+    # passes fell with them (doc/estimation.md, "More steps of the move"): the filter serves
+    # batting.
     move_steps: int = 1
     # A last step of the move: each member's spin by a random walk of this scale, weighed by
     # the window and by older frames 2 s back (resample_move). A collapsed shape's own kernel
