@@ -134,6 +134,22 @@ def test_the_older_frames_are_those_that_left_the_window_one_per_gap():
     assert len(window) == 0 and len(older) == 0
 
 
+def filter_watching(truth: BodyState, frames: int, config: EstimatorConfig, rng):
+    """A filter whose window (and its older frames) has taken ``frames`` noisy frames of
+    ``truth``'s free flight from 1 s; (filter, the truth at the last frame)."""
+    pf = ParticleFilter(config, WORLD, SIMULATOR, rng)
+    pf.initialize(0.9, 0.0)
+    body = truth.copy()
+    for f in range(frames):
+        stamp = 1.0 + f * FRAME
+        if f:
+            SIMULATOR.fly(body, FRAME)
+        pf.time = stamp
+        pf._window.add(stamp, [camera_model.observe(*(v[0] for v in camera_model.project(
+            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras])
+    return pf, body
+
+
 def members_spun_wrong_on_a_long_flight(spin_off: float, walk: float, moves: int = 10,
                                         older: bool = True):
     """200 members of an ellipse on its flight of 2.2 s but for their spin, each off the
@@ -144,17 +160,8 @@ def members_spun_wrong_on_a_long_flight(spin_off: float, walk: float, moves: int
     rng = np.random.default_rng(5)
     truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
                                   [SHAPES.names.index("ellipse_0.75x0.33")])
-    pf = ParticleFilter(EstimatorConfig(particle_count=200, spin_walk=walk), WORLD, SIMULATOR,
-                        rng)
-    pf.initialize(0.9, 0.0)
-    body = truth.copy()
-    for f in range(110):
-        stamp = 1.0 + f * FRAME
-        if f:
-            SIMULATOR.fly(body, FRAME)
-        pf.time = stamp
-        pf._window.add(stamp, [camera_model.observe(*(v[0] for v in camera_model.project(
-            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras])
+    pf, body = filter_watching(truth, 110, EstimatorConfig(particle_count=200, spin_walk=walk),
+                               rng)
     if not older:
         pf._window.older.clear()
     kept = BodyState.from_matrix(np.tile(body.as_matrix(), (200, 1)))
@@ -187,17 +194,8 @@ def members_jittered_about_a_flight(steps: int, count: int = 700, drawn_off: flo
     truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5,
                                   [SHAPES.names.index("ellipse_0.75x0.33")])
     # Without the spin's walk: these are the first step's and the donors' tests.
-    pf = ParticleFilter(EstimatorConfig(particle_count=count, move_steps=steps, spin_walk=0.0),
-                        WORLD, SIMULATOR, rng)
-    pf.initialize(0.9, 0.0)
-    body = truth.copy()
-    for f in range(WINDOW_FRAMES):
-        stamp = 1.0 + f * FRAME
-        if f:
-            SIMULATOR.fly(body, FRAME)
-        pf.time = stamp
-        pf._window.add(stamp, [camera_model.observe(*(v[0] for v in camera_model.project(
-            SHAPES, body, camera)), camera, rng) for camera in WORLD.cameras])
+    pf, body = filter_watching(truth, WINDOW_FRAMES, EstimatorConfig(
+        particle_count=count, move_steps=steps, spin_walk=0.0), rng)
     kept = BodyState.from_matrix(np.tile(body.as_matrix(), (count, 1)))
     true_turn = (kept.angle.copy(), kept.angular_velocity.copy())
     kept.angle += drawn_off * rng.normal(0, 0.15, count)
