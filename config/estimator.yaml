@@ -24,5 +24,5 @@ estimator:
     tempering_stages: 4
     move_budget: 10000
     move_steps: 1
-    spin_walk: 0.3
+    spin_walk: 0.0
     random_seed: -1

@@ -69,8 +69,8 @@ the members part, as their outlines touch differently. One update,
      and without the move a wrong outline followed the silhouettes along an angle track no
      flight has. ``move_steps`` above 1 adds steps of the same target where the window has a
      reading to weigh. A last step walks each member's spin (``spin_walk``), weighed by the
-     window and by older frames 2 s back: a shape collapsed onto one member had no spread of
-     spin left to find the true one with;
+     window and by older frames 2 s back (off by default): a shape collapsed onto one member
+     had no spread of spin left to find the true one with;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -240,8 +240,10 @@ class EstimatorConfig:
     move_steps: int = 1
     # A last step of the move: each member's spin by a random walk of this scale, weighed by
     # the window and by older frames 2 s back (resample_move). A collapsed shape's own kernel
-    # has no spread left, and its spin stayed where its first survivor had it.
-    spin_walk: float = 0.3
+    # has no spread left, and its spin stayed where its first survivor had it. 0.3 passes the
+    # N = 200 log score and ellipse rows on seeds 0-19 and keeps Table I on the default world,
+    # but the paper's world batted worse with it (doc/estimation.md, "The spin's walk").
+    spin_walk: float = 0.0
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:

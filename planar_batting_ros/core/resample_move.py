@@ -30,19 +30,19 @@ true shape's lost to a wrong one's that happened to fit: below 0.01 on the true 
 after 17 of 40 serves (seeds 0-19). Three steps brought that to 7, but the planner batted
 worse on them (doc/estimation.md, "More steps of the move").
 
-The last step walks the spin: each member's spin plus a Gaussian of the filter's
-``spin_walk`` (0.3 rad/s), its angle held at the window's middle, weighed by the window and by
-its older frames, those that left it, one every :data:`OLDER_FRAME_GAP` and 2 s back at most.
-A shape collapsed onto one member has no spread of its own left (the jitter's floor is
-0.01 rad/s), nor have the donors of the further steps: its spin stays where its first survivor
-had it. At N = 200 seed 1's
-first serve, an ellipse with spin -0.11 rad/s, was held at -0.9 rad/s from 0.3 s; its outline
-drifted off the silhouettes at 0.8 rad/s until the egg took over at 1.1 s, in flight. With the
-walk, 75 % of serves (seeds 0-19) had 0.9 on the true shape 3 s after the serve, against
-47.5 %. The older frames hold it: ten frames 0.18 s apart pin a spin to some 0.3 rad/s, a walk
-that they alone weighed spread the members' spins to 0.6 rad/s, and Table I fell by a third;
-with the older frames the spins' spread is 0.3 rad/s and Table I was kept (doc/estimation.md,
-"The spin's walk").
+The last step, with the filter's ``spin_walk`` above 0 (0.3 rad/s measured; off by default),
+walks the spin: each member's spin plus a Gaussian of that scale, its angle held at the
+window's middle, weighed by the window and by its older frames, those that left it, one every
+:data:`OLDER_FRAME_GAP` and 2 s back at most. A shape collapsed onto one member has no spread
+of its own left (the jitter's floor is 0.01 rad/s), nor have the donors of the further steps:
+its spin stays where its first survivor had it. At N = 200 seed 1's first serve, an ellipse
+with spin -0.11 rad/s, was held at -0.9 rad/s from 0.3 s; its outline drifted off the
+silhouettes at 0.8 rad/s until the egg took over at 1.1 s, in flight. With the walk, 75 % of
+serves (seeds 0-19) had 0.9 on the true shape 3 s after the serve, against 47.5 %. The older
+frames hold it: ten frames 0.18 s apart pin a spin to some 0.3 rad/s, a walk that they alone
+weighed spread the members' spins to 0.6 rad/s, and Table I fell by a third; with the older
+frames the spins' spread is 0.3 rad/s and Table I was kept on the default world, but on the
+paper's world, whose one camera sees no spin, it fell (doc/estimation.md, "The spin's walk").
 
 Cost: a member-frame is one image per camera for each of the two angles of the first step;
 each further step images only its proposal, the walk its proposal in as many older frames.
