@@ -201,6 +201,9 @@ class TimeJumps:
 
 
 SHUTDOWN_GRACE = 1.0  # [s] a take interrupted by a signal waits this long for the shutdown
+# [s] the longest a node's spin waits before it looks again whether the context is shut down
+# (see _spin_until_shutdown)
+SHUTDOWN_POLL = 0.25
 
 
 def _shut_down_within(seconds: float) -> bool:
@@ -242,7 +245,7 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     node = None
     try:
         node = node_class()
-        rclpy.spin(node)
+        _spin_until_shutdown(node)
     except PlanarBattingError as error:
         name = getattr(node_class, "NODE_NAME", node_class.__name__)
         print(f"{name}: error: {error}", file=sys.stderr)
@@ -262,6 +265,26 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _spin_until_shutdown(node) -> None:
+    """``rclpy.spin(node)``, each wait bounded by SHUTDOWN_POLL.
+
+    On SIGINT rclpy's handler thread wakes the executors (their SIGINT guard condition) and then
+    shuts the contexts down. A wait that wakes between the two finds the context still up and
+    waits again, and nothing wakes it once the shutdown comes: a node Ctrl-C'd a moment after
+    it started hung in its spin (1 in 40 in test_node_teardown's setting). Python's default
+    handler covered the window with its KeyboardInterrupt, which _interrupt_is_a_shutdown must
+    not raise. The bound costs one timer a wait, not a callback, as the executor's generator
+    of ready callbacks is kept across spin_once calls with the same timeout.
+    """
+    executor = rclpy.get_global_executor()
+    executor.add_node(node)
+    try:
+        while executor.context.ok():
+            executor.spin_once(timeout_sec=SHUTDOWN_POLL)
+    finally:
+        executor.remove_node(node)
 
 
 def _interrupt_is_a_shutdown(signum, frame) -> None:
