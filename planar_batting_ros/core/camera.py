@@ -86,8 +86,10 @@ from planar_batting_ros.errors import PlanarBattingError
 NEWTON_ITERATIONS = 3
 DEFAULT_FLOOR = 1e-3
 # Bodies from which the projection runs in parallel (see parallel_rows): it takes about
-# 150 ns a body, and waking the other core's thread costs up to a few hundred microseconds.
-PARALLEL_PROJECTIONS = 8192
+# 150-200 ns a body on one core. Weighing one camera's reading, both cores against one took
+# 316 against 402 us at 2,000 bodies back to back and 643 against 995 after 12 ms idle, as
+# between camera frames; 117 against 121 and 428 against 434 at 600 (doc/benchmarks.md).
+PARALLEL_PROJECTIONS = 1024
 _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
