@@ -366,7 +366,9 @@ class ParticleFilter:
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
         self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
-        self._window = FrameWindow(self.cameras, older_gap=OLDER_FRAME_GAP)
+        # The older frames are weighed by the spin's walk alone.
+        self._window = FrameWindow(
+            self.cameras, older_gap=OLDER_FRAME_GAP if config.spin_walk > 0 else None)
         self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
 
     # -- lifecycle --------------------------------------------------------------------------
