@@ -125,12 +125,16 @@ def choose_domain_id(requested):
     return launching.session_domain_id()
 
 
-def available_nodes():
-    """(node kinds whose executable is declared and importable, the kinds that are not)."""
+def check_nodes_installed() -> None:
+    """Refuse a trial unless every node of the graph has its executable declared and its
+    module importable: a graph without its estimator or its planner would run, record and
+    summarise a trial in which nothing bats."""
     declared = launching.node_executables()
-    present = [node for node in bringup.NODE_ORDER
-               if node in declared and launching.entry_module_exists(declared[node])]
-    return present, [node for node in bringup.NODE_ORDER if node not in present]
+    missing = [node for node in bringup.NODE_ORDER
+               if node not in declared or not launching.entry_module_exists(declared[node])]
+    if missing:
+        raise ConfigError(f"not installed: {', '.join(missing)} (run make install); a trial "
+                          f"needs every node of {', '.join(bringup.NODE_ORDER)}")
 
 
 def prepare_output(path: Path) -> None:
@@ -384,17 +388,16 @@ def main(argv=None) -> int:
     world = load_world_config(options.world_path())
     cameras = [camera.name for camera in world.cameras]
     output = Path(options.output)
-    present, missing = available_nodes()
-    if "world_sim" not in present:
-        raise ConfigError("world_sim is not installed (run make install): no clock, no trial")
-    sections = bringup.node_parameters(options, cameras, present, observers=1)
+    check_nodes_installed()
+    sections = bringup.node_parameters(options, cameras, observers=1)
     duration = bringup.trial_duration(sections)
     if not duration > 0:  # 0 is world_sim's "forever", which a trial cannot end on
         raise ConfigError(f"world_sim's duration must be > 0 for a trial, got {duration:g}")
     prepare_output(output)
     parameters_path = output / "parameters.yaml"
     parameters_path.write_text(bringup.parameter_file_text(sections), encoding="utf-8")
-    processes = bringup.graph_processes(options, cameras, present, parameters_path.resolve())
+    processes = bringup.graph_processes(options, cameras, bringup.NODE_ORDER,
+                                        parameters_path.resolve())
     print(f"trial: strategy {sections['planner'].get('strategy', '?')}, {duration:g} s of sim "
           f"time at {sections['world_sim'].get('real_time_factor', 1.0):g}x real time"
           f"{' at most, paced by the planner' if sections['world_sim'].get('paced_by') else ''}"
@@ -402,8 +405,6 @@ def main(argv=None) -> int:
           f"{sections['world_sim']['world_config']}, ROS domain {env['ROS_DOMAIN_ID']}"
           f"{', namespace ' + options.namespace if options.namespace else ''}; run directory "
           f"{output}")
-    if missing:
-        print(f"not started (executable not declared yet): {', '.join(missing)}")
     trial = Trial(processes, options.namespace, output, world, duration,
                   sections["world_sim"].get("wait_for_subscribers", []))
     return run_and_report(env, trial, args.startup_timeout)

@@ -134,6 +134,20 @@ def test_bad_world_and_parameter_files_are_one_line(tmp_path):
         bringup.node_parameters(bringup.TrialOptions(parameters_file=str(broken)), ["side"])
 
 
+def test_a_trial_is_refused_unless_every_node_is_installed(monkeypatch):
+    from planar_batting_ros import launching, run
+
+    run.check_nodes_installed()  # this tree's install has them all
+    declared = launching.node_executables()
+    for node in bringup.NODE_ORDER:  # as a broken install would lack it
+        monkeypatch.setattr(launching, "node_executables",
+                            lambda d=declared, n=node: {k: v for k, v in d.items() if k != n})
+        with pytest.raises(ConfigError, match=rf"not installed: {node} \(run make install\)"
+                           ) as info:
+            run.check_nodes_installed()
+        assert "\n" not in str(info.value)
+
+
 def test_the_tally_counts_events_and_scores_beliefs_at_their_stamps():
     tally = TrialTally(deltas=(0.07, 0.15))
     for kind, detail in [("goal_pass", "delta=0.15"), ("goal_pass", "delta=0.15"),

@@ -65,7 +65,7 @@ def test_same_seed_same_table_and_every_strategy_on_the_same_serves():
 
 
 def test_dask_local_cluster_gives_the_local_table():
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a pinned requirement: its absence is a broken install, not a skip
     local = experiment.run_experiment(specs(), workers=1)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:

@@ -374,8 +374,9 @@ def test_the_mutations_reach_every_section_and_entry():
 @settings(deadline=None)  # the first call imports rclpy
 @given(st.from_regex(CAMERA_NAME, fullmatch=True))
 def test_every_allowed_camera_name_makes_a_valid_topic_name(name):
-    validate = pytest.importorskip("rclpy.validate_full_topic_name").validate_full_topic_name
-    validate(f"/camera/{name}/segment")  # raises InvalidTopicNameException if not
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    validate_full_topic_name(f"/camera/{name}/segment")  # raises InvalidTopicNameException if not
 
 
 def test_names_the_ros_rules_refuse_are_refused(tmp_path):

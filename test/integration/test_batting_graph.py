@@ -26,13 +26,8 @@ from sensor_msgs.msg import JointState
 
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.nodes import conversions
+from planar_batting_ros.nodes.camera import segment_topic
 from planar_batting_ros.planning import strike
-
-try:  # the camera list of main (camera/<name>/segment, one process per camera)
-    from planar_batting_ros.nodes.camera import segment_topic
-except ImportError:  # pragma: no cover - a branch that has not merged it yet
-    pytest.skip("needs the camera list of main (camera/<name>/segment): merge main",
-                allow_module_level=True)
 
 WORLD = WorldConfig()
 CAMERAS = [c.name for c in WORLD.cameras]

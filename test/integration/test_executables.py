@@ -47,8 +47,6 @@ def test_executable_is_installed_for_ros2_run(name):
 
 @pytest.mark.parametrize('name', sorted(NODES))
 def test_node_joins_graph_and_exits_cleanly_on_sigint(name, ros_graph, tmp_path):
-    if not launching.entry_module_exists(NODES[name]):
-        pytest.skip(f'module of {NODES[name]} is not written yet')
     ros_graph.start_executable(name, required_arguments(name, tmp_path))
     ros_graph.wait_for_nodes([name], timeout=30)
     codes = ros_graph.stop(sigint_timeout=15)
