@@ -2,8 +2,7 @@
 ROS graph under its own name, and exits with code 0 on SIGINT.
 
 The executables are read from the installed package metadata (setup.py's console_scripts), so a
-new node is tested as soon as it is declared. A declared node whose module is not written yet is
-skipped, with the reason in the test summary.
+new node is tested as soon as it is declared; a declared node whose module is missing fails.
 """
 
 import os
