@@ -112,10 +112,13 @@ def run_mutant(index: int, mutant, scratch: Path) -> dict:
                              *NOT_IN_A_CLONE, "test"], cwd=clone, env=env, capture_output=True,
                             text=True)
     failed = re.findall(r"^FAILED (\S+)", result.stdout, re.MULTILINE)
-    return {"name": name, "caught": result.returncode != 0,
-            "by": failed[0] if failed else (f"pytest exit {result.returncode}"
-                                            if result.returncode else "-"),
-            "seconds": time.monotonic() - start}
+    outcome = {"name": name, "caught": result.returncode != 0,
+               "by": failed[0] if failed else (f"pytest exit {result.returncode}"
+                                               if result.returncode else "-"),
+               "seconds": time.monotonic() - start}
+    print(f"{name}: {'caught by ' + outcome['by'] if outcome['caught'] else 'not caught'} "
+          f"({outcome['seconds']:.0f} s)", file=sys.stderr, flush=True)
+    return outcome
 
 
 def main(argv=None) -> int:

@@ -10,10 +10,12 @@ same state (median reported), back to back and again "paced", each repeat after 
 the node has between two camera frames (the kernels' threads fall asleep then, and their waking
 costs). With the default 3 s that state is just after a bat impact, the expensive case; the
 run's own updates (flight, impacts, the first frames' draws) are reported too, as their median,
-95th percentile and maximum. The baseline is a straightforward per-particle Python loop over the
-same work on the same particles (the simulator, the projection and the likelihood called with
-one particle at a time), timed on a subset and reported per particle. Figures are ratios
-measured in the same run, since the machine is shared.
+95th percentile and maximum. The floor is what any update of that set must do: the prediction,
+and one weighing of every particle by every camera's reading, nothing else. The baseline is a
+straightforward per-particle Python loop over the same work on the same particles (the
+simulator, the projection and the likelihood called with one particle at a time), timed on a
+subset and reported per particle. Figures are ratios measured in the same run, since the
+machine is shared.
 """
 
 from __future__ import annotations
@@ -71,8 +73,16 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     def vectorized():
         pf.update(readings, stamp, track)
 
+    def lightest():
+        """What any update of this set does at the least: the prediction, and one weighing of
+        every particle by every camera (no tempering, resampling, move or summary)."""
+        pf._predict(stamp, track)
+        for k, reading in enumerate(readings):
+            pf._log_likelihood(k, reading)
+
     vector_seconds = _median_seconds(vectorized, repeats, setup=restore)
     paced_seconds = _median_seconds(vectorized, repeats, PACED_IDLE, restore)
+    floor_seconds = _median_seconds(lightest, repeats, setup=restore)
 
     motion = track.motion(saved[2], stamp)
     # The set holds count // 7 pose hypotheses of seven shapes: rates are per particle held.
@@ -103,6 +113,7 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
     # Every update of the run: flight, impacts, the first frames' draws, resampling.
     updates = np.array([frame.update_seconds for frame in run.frames])
     return {"count": count, "vectorized_s": vector_seconds, "paced_s": paced_seconds,
+            "floor_s": floor_seconds, "floor_rate": count / floor_seconds,
             "loop_s": loop_seconds,
             "rate": count / vector_seconds, "loop_rate": count / loop_seconds,
             "speedup": loop_seconds / vector_seconds, "run_p50_s": float(np.median(updates)),
@@ -122,20 +133,22 @@ def main(argv=None) -> int:
     if min(args.counts) < 10 or args.repeats < 1 or args.warmup <= 0:
         parser.error("--counts >= 10, --repeats >= 1 and --warmup > 0 are required")
     print(f"{'particles':>10} {'step [ms]':>10} {'paced':>6} {'updates/s':>12} "
-          f"{'loop updates/s':>15} "
+          f"{'floor [ms]':>11} {'floor /s':>10} {'loop updates/s':>15} "
           f"{'speed-up':>9} {'run p50 [ms]':>13} {'p50 speed-up':>13} {'run p95':>8} "
           f"{'run max':>8}")
     for count in args.counts:
         r = measure(count, args.warmup, args.repeats, args.loop_subset)
         print(f"{r['count']:>10} {1e3 * r['vectorized_s']:>10.2f} "
               f"{1e3 * r['paced_s']:>6.2f} {r['rate']:>12,.0f} "
+              f"{1e3 * r['floor_s']:>11.2f} {r['floor_rate']:>10.2e} "
               f"{r['loop_rate']:>15,.0f} {r['speedup']:>8.0f}x {1e3 * r['run_p50_s']:>13.2f} "
               f"{r['loop_s'] / r['run_p50_s']:>12.0f}x {1e3 * r['run_p95_s']:>8.2f} "
               f"{1e3 * r['run_max_s']:>8.2f}", flush=True)
     print(f"(step: median of {args.repeats} repeats of the update after {args.warmup:g} s of "
           f"filtering, just after a bat impact, back to back; paced: the same with "
-          f"{1e3 * PACED_IDLE:g} ms idle before each, as between the camera's frames; run: every "
-          f"update of those {args.warmup:g} s; loop timed on {args.loop_subset} particles)")
+          f"{1e3 * PACED_IDLE:g} ms idle before each, as between the camera's frames; floor: "
+          f"the prediction and one weighing by every camera alone, what any update does; run: "
+          f"every update of those {args.warmup:g} s; loop timed on {args.loop_subset} particles)")
     return 0
 
 

@@ -487,7 +487,7 @@ def test_the_filter_step_benchmark_runs_at_tiny_size():
 
     figures = filter_step.measure(count=20, warmup=0.2, repeats=1, loop_subset=4)
     assert figures["count"] == 20 // 7 * 7  # the particles the set holds
-    assert figures["rate"] > 0 and figures["loop_rate"] > 0
+    assert figures["rate"] > 0 and figures["loop_rate"] > 0 and figures["floor_rate"] > 0
     assert 0 < figures["run_p50_s"] <= figures["run_p95_s"] <= figures["run_max_s"]
 
 
