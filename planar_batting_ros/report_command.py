@@ -23,6 +23,7 @@ from planar_batting_msgs.msg import WorldEvent
 
 from planar_batting_ros import launching
 from planar_batting_ros.core.config import load_world_config
+from planar_batting_ros.core.shapes import STANDARD_SHAPES
 from planar_batting_ros.errors import PlanarBattingError
 from planar_batting_ros.nodes.common import default_config_path
 
@@ -66,8 +67,7 @@ def summary_lines(log, plots: list[Path]) -> list[str]:
                      f"{belief['entropy'][-1]:.2f} nat")
         last = np.asarray(belief["shape_probability"][-1], dtype=float)
         if last.size:
-            lines.append(f"final shape posterior: most likely shape {int(last.argmax())} "
-                         f"(p = {last.max():.2f})")
+            lines.append(final_shape_line(last, belief["t"][-1], log.truth))
     error = position_error(log)
     if error is not None and len(error[1]):
         lines.append(f"position error of the best particle [m]: median "
@@ -75,6 +75,26 @@ def summary_lines(log, plots: list[Path]) -> list[str]:
                      f"max {error[1].max():.3f}")
     lines += [f"figure: {path}" for path in plots]
     return lines
+
+
+def shape_name(shape_id: int) -> str:
+    """The name of the standard shape ``shape_id`` (what the world's shape ids index), or
+    ``shape <id>`` past the table."""
+    if 0 <= shape_id < len(STANDARD_SHAPES):
+        return STANDARD_SHAPES[shape_id].name
+    return f"shape {shape_id}"
+
+
+def final_shape_line(posterior: np.ndarray, stamp: float, truth) -> str:
+    """The last belief's most likely shape and, where the log has the truth, the object's shape
+    at that stamp with the posterior's probability on it."""
+    best = int(posterior.argmax())
+    line = f"final shape posterior: most likely {shape_name(best)} (p = {posterior[best]:.2f})"
+    if truth is not None and len(truth["t"]):
+        true = int(truth["shape"][min(np.searchsorted(truth["t"], stamp), len(truth["t"]) - 1)])
+        probability = posterior[true] if true < len(posterior) else 0.0
+        line += f"; true shape {shape_name(true)} (p = {probability:.2f})"
+    return line
 
 
 def goal_passes_per_delta(events) -> str:

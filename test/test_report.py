@@ -87,7 +87,9 @@ def test_report_of_a_simulated_run(tmp_path, capsys):
     assert "goal passes per delta: 0.15: 1" in summary
     assert f"median {OFFSET:.3f}, p90 {OFFSET:.3f}" in summary
     assert "beliefs: 151 from 0.00 s to 3.00 s; entropy 2.00 -> 1.00 nat" in summary
-    assert "most likely shape 6 (p = 0.40)" in summary
+    # The truth is shape 2 throughout, the belief's most likely shape 6.
+    assert ("final shape posterior: most likely rounded_triangle (p = 0.40); true shape "
+            "ellipse_0.75x0.33 (p = 0.10)") in summary
     assert "no world topics" not in summary
 
 
