@@ -1,5 +1,6 @@
 """Plant the subtle bugs a reviewer would try in the filter and the world, one at a time, and
-check that the test suite catches each (issue 13, "Tests that would catch a broken filter").
+check that the test suite catches each: the eight of issue 13 ("Tests that would catch a broken
+filter") and seven more of the same kinds.
 
 Each mutant is one textual change to one file of this tree. For each, the tree as committed
 (HEAD) is cloned to a scratch directory, the change applied (it must match exactly once), the
@@ -74,6 +75,32 @@ MUTANTS = [
      "the serve's x drawn from the y range",
      "rng.uniform(*serve.x_range, n), rng.uniform(*serve.y_range, n)",
      "rng.uniform(*serve.y_range, n), rng.uniform(*serve.y_range, n)"),
+    # Ours, of the same kinds: a time offset, a frame, a sign, a dropped term, a lost input.
+    ("move's flight back reversed", "planar_batting_ros/core/resample_move.py",
+     "the move step weighs each window frame at the time as far after now as it was before",
+     "window.stamps[first:] - now,", "now - window.stamps[first:],"),
+    ("move's gravity flipped", "planar_batting_ros/core/resample_move.py",
+     "the move step flies members back with gravity's sign flipped",
+     "float(gravity[0]), float(gravity[1]),", "-float(gravity[0]), -float(gravity[1]),"),
+    ("screen axis mirrored", "planar_batting_ros/core/camera.py",
+     "every camera's screen axis turned -90 degrees instead of +90 (images mirrored)",
+     "rx, ry = ax * dx + ay * dy, ax * dy - ay * dx",
+     "rx, ry = ax * dx + ay * dy, ay * dx - ax * dy"),
+    ("crossed endpoints dropped", "planar_batting_ros/core/camera.py",
+     "the compiled likelihood forgets the swapped assignment of the reading's endpoints",
+     "1.0 + math.exp(-(hi - lo) * (b - a) / (sigma * sigma)))",
+     "1.0 + 0.0 * math.exp(-(hi - lo) * (b - a) / (sigma * sigma)))"),
+    ("one camera fused", "planar_batting_ros/core/estimator.py",
+     "the update keeps only the last camera's likelihood of a stamp",
+     "            fused += log_likelihood\n", "            fused = log_likelihood\n"),
+    ("no process noise", "planar_batting_ros/core/estimator.py",
+     "the prediction leaves out the filter's process noise",
+     "                                             self.config.process_noise_stddev)",
+     "                                             0.0)"),
+    ("systematic offset fixed", "planar_batting_ros/core/resampling.py",
+     "systematic resampling's offset fixed at one half instead of uniform",
+     "positions = (rng.random() + np.arange(count)) / count",
+     "positions = (0.5 + np.arange(count)) / count"),
 ]
 
 
