@@ -41,6 +41,9 @@ MIRRORED_TRACK = ("__import__('types').SimpleNamespace(motion=lambda t0, t1, tra
 NOT_IN_A_CLONE = [
     "--deselect", "test/test_install_layout.py::test_package_is_imported_from_this_tree",
     "--deselect", "test/test_lint.py::test_ruff_check"]
+TESTS_FAILED = 1  # pytest's exit status when tests ran and some failed
+# Each clone's suite runs in a domain of its own: mutant i in FIRST_DOMAIN_ID + i (at most 101).
+FIRST_DOMAIN_ID = 70
 PREDICTION = "struck = self.simulator.step_through(self.particles, track, self.time, stamp,"
 
 # (name, file, what is changed, the original text, its replacement)
@@ -131,18 +134,19 @@ def run_mutant(index: int, mutant, scratch: Path) -> dict:
     clone = scratch / re.sub(r"\W+", "_", name)
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
     plant(clone, path, old, new)
-    env = environment(clone, 90 + index)
+    env = environment(clone, FIRST_DOMAIN_ID + index)
     start = time.monotonic()
     subprocess.run([str(PYTHON), "-m", "planar_batting_ros.core.warm_up"], cwd=clone, env=env,
                    check=True, stdout=subprocess.DEVNULL)
     result = subprocess.run([str(PYTHON), "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                              *NOT_IN_A_CLONE, "test"], cwd=clone, env=env, capture_output=True,
                             text=True)
+    if result.returncode not in (0, TESTS_FAILED):  # interrupted, an internal or usage error
+        raise RuntimeError(f"{name}: pytest ended with status {result.returncode}, not a "
+                           f"verdict:\n{result.stdout[-2000:]}{result.stderr[-2000:]}")
     failed = re.findall(r"^FAILED (\S+)", result.stdout, re.MULTILINE)
-    outcome = {"name": name, "caught": result.returncode != 0,
-               "by": failed[0] if failed else (f"pytest exit {result.returncode}"
-                                               if result.returncode else "-"),
-               "seconds": time.monotonic() - start}
+    outcome = {"name": name, "caught": result.returncode == TESTS_FAILED,
+               "by": failed[0] if failed else "-", "seconds": time.monotonic() - start}
     print(f"{name}: {'caught by ' + outcome['by'] if outcome['caught'] else 'not caught'} "
           f"({outcome['seconds']:.0f} s)", file=sys.stderr, flush=True)
     return outcome
