@@ -10,7 +10,8 @@ own Python::
 
     .venv/bin/python tools/mutants.py [--jobs 2] [--only NAME ...] [--keep]
 
-Exit status 0 when every mutant is caught, 1 when one survives, 2 for bad arguments. A mutant
+Exit status 0 when every mutant is caught, 1 when one survives or a suite ends without a verdict
+(pytest interrupted, or an internal or usage error), 2 for bad arguments. A mutant
 that survives takes the whole suite's time (some 8 minutes); a caught one usually stops within
 the unit tests.
 """
@@ -136,8 +137,10 @@ def run_mutant(index: int, mutant, scratch: Path) -> dict:
     plant(clone, path, old, new)
     env = environment(clone, FIRST_DOMAIN_ID + index)
     start = time.monotonic()
-    subprocess.run([str(PYTHON), "-m", "planar_batting_ros.core.warm_up"], cwd=clone, env=env,
-                   check=True, stdout=subprocess.DEVNULL)
+    compiled = subprocess.run([str(PYTHON), "-m", "planar_batting_ros.core.warm_up"], cwd=clone,
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if compiled.returncode:  # the suite could not import the kernels either
+        return _outcome(name, True, "the kernels do not compile", start)
     result = subprocess.run([str(PYTHON), "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
                              *NOT_IN_A_CLONE, "test"], cwd=clone, env=env, capture_output=True,
                             text=True)
@@ -145,9 +148,12 @@ def run_mutant(index: int, mutant, scratch: Path) -> dict:
         raise RuntimeError(f"{name}: pytest ended with status {result.returncode}, not a "
                            f"verdict:\n{result.stdout[-2000:]}{result.stderr[-2000:]}")
     failed = re.findall(r"^FAILED (\S+)", result.stdout, re.MULTILINE)
-    outcome = {"name": name, "caught": result.returncode == TESTS_FAILED,
-               "by": failed[0] if failed else "-", "seconds": time.monotonic() - start}
-    print(f"{name}: {'caught by ' + outcome['by'] if outcome['caught'] else 'not caught'} "
+    return _outcome(name, result.returncode == TESTS_FAILED, failed[0] if failed else "-", start)
+
+
+def _outcome(name: str, caught: bool, by: str, start: float) -> dict:
+    outcome = {"name": name, "caught": caught, "by": by, "seconds": time.monotonic() - start}
+    print(f"{name}: {'caught by ' + by if caught else 'not caught'} "
           f"({outcome['seconds']:.0f} s)", file=sys.stderr, flush=True)
     return outcome
 
@@ -174,6 +180,9 @@ def main(argv=None) -> int:
     try:
         with ThreadPoolExecutor(args.jobs) as pool:
             results = list(pool.map(lambda im: run_mutant(*im, scratch), chosen))
+    except RuntimeError as error:  # a suite that gave no verdict: its output follows the line
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     finally:
         if not args.keep:
             shutil.rmtree(scratch, ignore_errors=True)
