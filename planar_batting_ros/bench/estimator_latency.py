@@ -11,7 +11,9 @@ belief never came are counted as missed. A node that keeps up at 50 Hz has a p95
 between frames and misses none. Frames later than those 20 ms are counted, with the longest run
 of them in a row: isolated slow updates give short runs, a stall or a queue long ones. Where the
 longest run began and its latencies are printed too: a queue behind slow updates drains frame by
-frame, a delay in transport stays flat.
+frame, a delay in transport stays flat. The p95 of the frames after the first second is printed
+beside the run's: the serve's first frames draw from the readings and move every shape's
+members, and a queue can build behind them.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 from planar_batting_ros import launching
 
 FRAME_PERIOD = 0.02  # [s] between camera frames at the default 50 Hz
+SETTLE_SECONDS = 1.0  # [s] of the serve's first frames left out of the "after 1 s" p95
 
 
 def measure(particles: int, seconds: float, domain_id: int) -> dict:
@@ -101,6 +104,7 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
     arrived = {s: max(arrivals[n][s] for n in cameras) for s in frames}
     latency = np.array([arrivals["belief"][s] - arrived[s] for s in frames
                         if s in arrivals["belief"]])
+    settled = latency[int(round(SETTLE_SECONDS / FRAME_PERIOD)):]
     late = latency > FRAME_PERIOD
     # Longest run of consecutive late frames: the run lengths between the on-time ones.
     on_time = np.flatnonzero(np.concatenate([[True], ~late, [True]]))
@@ -121,6 +125,8 @@ def measure(particles: int, seconds: float, domain_id: int) -> dict:
             "p50_ms": 1e3 * float(np.median(latency)) if len(latency) else float("nan"),
             "p95_ms": 1e3 * float(np.percentile(latency, 95)) if len(latency) else float("nan"),
             "max_ms": 1e3 * float(latency.max()) if len(latency) else float("nan"),
+            "settled_p95_ms": 1e3 * float(np.percentile(settled, 95)) if len(settled)
+            else float("nan"),
             "node": summary_line[-1].strip() if summary_line else ""}
 
 
@@ -137,12 +143,12 @@ def main(argv=None) -> int:
     shm_before = launching.shm_files()
     try:
         print(f"{'particles':>10} {'frames':>7} {'missed':>7} {'p50 [ms]':>9} {'p95 [ms]':>9} "
-              f"{'max [ms]':>9} {'late':>5} {'in a row':>9}")
+              f"{'max [ms]':>9} {'late':>5} {'in a row':>9} {'p95 after 1 s':>14}")
         for count in args.particles:
             r = measure(count, args.seconds, domain)
             print(f"{r['particles']:>10} {r['frames']:>7} {r['missed']:>7} {r['p50_ms']:>9.1f} "
                   f"{r['p95_ms']:>9.1f} {r['max_ms']:>9.1f} {r['late']:>5} "
-                  f"{r['longest_late_run']:>9}", flush=True)
+                  f"{r['longest_late_run']:>9} {r['settled_p95_ms']:>14.1f}", flush=True)
             if r["node"]:
                 print(f"           node: {r['node']}")
             if r["longest_late_run_shape"]:
