@@ -479,6 +479,13 @@ def _first_claim(posterior: np.ndarray, shape: int) -> tuple[int | None, bool | 
     return int(claims[0]), int(np.argmax(posterior[claims[0]])) == shape
 
 
+def window_top_shape(record) -> float:
+    """The filter's most probable shape SHAPE_WINDOW after the serve (nan when it ended
+    sooner)."""
+    return _at(record.elapsed, np.argmax(record.shape_posterior, axis=1).astype(float),
+               SHAPE_WINDOW)
+
+
 def _at(elapsed: np.ndarray, values: np.ndarray, when: float) -> float:
     """``values`` at the frame nearest ``when`` [s since the serve]; nan when the frames end
     before it."""
@@ -564,6 +571,9 @@ ROWS = (
      "%", ""),
     ("identified_start_known", "... for an observer who also knows where the object is",
      "%", ""),
+    ("top_right", "... serves whose most probable shape then is the true one: a forecast that "
+     "puts that frequency on its most probable shape is calibrated, and reaches the row from "
+     "90 %", "%", ""),
     ("worst_score", "shape: mean log score on the true shape, at its worst time 1-4 s after "
      "the serve (0 = the prior)", "bits", "> 0"),
     ("worst_score_time", "... that worst time, after the serve", "s", ""),
@@ -618,6 +628,8 @@ def summary(records: list[ServeRecord]) -> dict:
         "identified_calibrated": None,
         "identified_spin_known": None,
         "identified_start_known": None,
+        "top_right": _fraction([top == r.shape for r in records
+                                if not math.isnan(top := window_top_shape(r))]),
         "worst_score": scores[worst] if worst is not None else math.nan,
         "worst_score_time": SCORE_TIMES[worst] if worst is not None else math.nan,
         "claims_right": _fraction(right),
@@ -668,6 +680,10 @@ def bounds(records: list[ServeRecord], worst_score_time: float = math.nan) -> di
         "identified_calibrated": ("the exact posterior", _fraction(
             [r.bayes_window_true >= IDENTIFIED for r in records
              if not math.isnan(r.bayes_window_true)])),
+        # The true shape's posterior is the top one exactly when the true shape is the top.
+        "top_right": ("the Bayes posterior's", _fraction(
+            [r.bayes_window_true == r.bayes_window_top for r in records
+             if not math.isnan(r.bayes_window_top)])),
         "identified_spin_known": ("at most", _mean(
             [r.spin_known_window_top for r in records
              if not math.isnan(r.spin_known_window_top)])),

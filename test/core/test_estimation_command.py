@@ -91,6 +91,17 @@ def test_a_figure_at_a_time_after_the_serve_is_the_nearest_frame_or_nan_if_it_en
     assert np.isnan(estimation._at(elapsed[:0], values[:0], 3.0))
 
 
+def test_the_most_probable_shape_is_read_at_three_seconds_after_the_serve():
+    elapsed = np.arange(1, 201) * 0.02
+    posterior = np.full((200, 7), 0.1)
+    posterior[:, 2] = 0.4  # shape 2 leads until 2.5 s, shape 5 after
+    posterior[elapsed > 2.5, 5] = 0.5
+    record = SimpleNamespace(elapsed=elapsed, shape_posterior=posterior)
+    assert estimation.window_top_shape(record) == 5.0
+    early = SimpleNamespace(elapsed=elapsed[:120], shape_posterior=posterior[:120])
+    assert np.isnan(estimation.window_top_shape(early))
+
+
 def test_the_90_percent_ellipse_holds_90_percent_of_gaussian_draws():
     rng = np.random.default_rng(0)
     covariance = np.array([[0.04, 0.015], [0.015, 0.01]])
