@@ -17,6 +17,7 @@ counted and dropped, and the node carries on.
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
 from pathlib import Path
@@ -222,7 +223,11 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     """Spin ``node_class()`` until Ctrl-C or an external shutdown; exit quietly.
 
     A :class:`PlanarBattingError` at start-up (a bad parameter, an unreadable config file)
-    prints one line naming the node and the culprit and exits with status 2.
+    prints one line naming the node and the culprit and exits with status 2, once the node's own
+    ``close`` (if it got that far) is done, and without the middleware's teardown: that can
+    hang as below, and then the one line would become a 30 s wait, stacks and status 1. Four
+    nodes refusing their files at the same moment did that in CI, each deleting its participant
+    while the others' goodbyes arrived. Peers drop the participant when its lease runs out.
 
     Once the node's own ``close`` is done (its logs closed, its summary printed), what is left is
     the middleware's teardown, which can hang in rclpy's ``destroy_node``: Fast DDS's
@@ -243,13 +248,14 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     signal.signal(signal.SIGINT, _interrupt_is_a_shutdown)
     rclpy.init(args=args)
     node = None
+    refused = False
     try:
         node = node_class()
         _spin_until_shutdown(node)
     except PlanarBattingError as error:
         name = getattr(node_class, "NODE_NAME", node_class.__name__)
         print(f"{name}: error: {error}", file=sys.stderr)
-        sys.exit(2)
+        refused = True
     except ExternalShutdownException:  # SIGINT and SIGTERM end here (or below)
         pass
     except (NotInitializedException, RuntimeError) as error:
@@ -258,6 +264,10 @@ def run(node_class, args=None, teardown_grace: float = TEARDOWN_GRACE) -> None:
     finally:
         if node is not None and hasattr(node, "close"):
             node.close()
+        if refused:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(2)
         # Neither is undone: they also cover the interpreter's exit, and die with the process.
         # The SIGTERM dump chains to rclpy's own handler.
         faulthandler.register(signal.SIGTERM, file=sys.stderr, all_threads=True, chain=True)

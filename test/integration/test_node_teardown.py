@@ -60,6 +60,35 @@ def test_a_hung_teardown_says_where_at_sigterm_and_ends_after_its_grace(ros_grap
     assert "in destroy_node" in after_grace, output
 
 
+REFUSING_NODE = """
+import time
+from rclpy.node import Node
+from planar_batting_ros.errors import ConfigError
+from planar_batting_ros.nodes.common import run
+
+class RefusingNode(Node):
+    # Joins the graph, then refuses its file: the context's cleanup would destroy it.
+    def __init__(self):
+        super().__init__("refusing")
+        raise ConfigError("friction must be a finite number >= 0, got inf")
+
+    def destroy_node(self):
+        time.sleep(600)
+
+run(RefusingNode, teardown_grace=600)
+"""
+
+
+def test_a_refused_start_is_one_line_and_status_2_even_when_the_teardown_would_hang(ros_graph):
+    """Four world_sims refusing their files at once hung in the teardown in CI, and each ended
+    30 s later with status 1 and its stacks instead of its one line."""
+    process = ros_graph.start("refusing", [sys.executable, "-c", REFUSING_NODE])
+    code = process.popen.wait(timeout=60)
+    lines = process.output().strip().splitlines()
+    assert (code, lines) == (2, ["RefusingNode: error: friction must be a finite number >= 0, "
+                                 "got inf"]), process.output()
+
+
 STEPPING_NODE = """
 import sys
 import numpy as np
