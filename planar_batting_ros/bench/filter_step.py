@@ -59,16 +59,18 @@ def measure(count: int, warmup: float, repeats: int, loop_subset: int, seed: int
                        seed)
     pf, track = run.estimator, run.track
     readings = run.frames[-1].readings
-    # The filter's whole state (the move step's window and impact times too: assigning
-    # ``particles`` would start the set's past afresh, and the move would weigh nothing).
+    # The filter's whole state (the move step's window, impact times and last search too:
+    # assigning ``particles`` would start the set's past afresh, and the move would weigh
+    # nothing).
     saved = (pf.particles.copy(), pf.log_weights.copy(), pf.time,
-             copy.deepcopy((pf._recovery, pf._track, pf.frames, pf._window, pf._flying_since)))
+             copy.deepcopy((pf._recovery, pf._track, pf.frames, pf._window, pf._flying_since,
+                            pf._searched_at)))
     stamp = pf.time + 1.0 / world.cameras[0].rate
 
     def restore():
         pf._particles, pf.log_weights, pf.time = saved[0].copy(), saved[1].copy(), saved[2]
-        pf._recovery, pf._track, pf.frames, pf._window, pf._flying_since = copy.deepcopy(
-            saved[3])
+        (pf._recovery, pf._track, pf.frames, pf._window, pf._flying_since,
+         pf._searched_at) = copy.deepcopy(saved[3])
 
     def vectorized():
         pf.update(readings, stamp, track)

@@ -71,6 +71,15 @@ the members part, as their outlines touch differently. One update,
      reading to weigh. A last step walks each member's spin (``spin_walk``), weighed by the
      window and by older frames 2 s back (off by default): a shape collapsed onto one member
      had no spread of spin left to find the true one with;
+   - *searching* (``search_members``, off by default,
+     :func:`~planar_batting_ros.core.resample_move.search_turns`): at a frame's first
+     resampling, a few members of each shape drawn at random are proposed an angle from the
+     newest frame and a spin from the window, kept with the Metropolis-Hastings probability
+     of the window and the older frames. A small set loses
+     the true shape's angle and spin, and no jitter finds them again: of the 11 first serves
+     of seeds 0-19 on which N = 200 had less than 0.9 on the true shape 3 s after the serve,
+     in 6 its members were then all 0.5-1.5 rad off its angle (the disk's 2.1 rad/s off its
+     spin), and in 3 more the set had lost the object;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -105,9 +114,11 @@ from planar_batting_ros.core.physics import Simulator
 from planar_batting_ros.core.resample_move import (
     MOVED_SHAPE_SHARE,
     OLDER_FRAME_GAP,
+    SEARCH_SPIN_FRAMES,
     FrameWindow,
     moved_frames,
     moved_steps,
+    search_turns,
     walk_fits,
     window_log_likelihood,
 )
@@ -195,6 +206,9 @@ PARAMETERS = {
                    1, 100),
     "spin_walk": ("stddev of the move's random walk on each member's spin (0: none) [rad/s]",
                   0.0, 10.0),
+    "search_members": ("members of each shape whose angle and spin the move searches for, "
+                       "once a frame (0: no search)", 0, 1_000_000),
+    "search_spin": ("largest spin the move's search proposes [rad/s]", 0.1, 100.0),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
 
@@ -244,6 +258,14 @@ class EstimatorConfig:
     # N = 200 log score and ellipse rows on seeds 0-19 and keeps Table I on the default world,
     # but the paper's world batted worse with it (doc/estimation.md, "The spin's walk").
     spin_walk: float = 0.0
+    # The move's search (resample_move.search_turns): so many members of each shape, once a
+    # frame, get an angle and a spin proposed from the readings. 4 passes the N = 200 log
+    # score, claims and ellipse rows on seeds 0-19, but Table I's closed-loop passes fell with
+    # it, and the updates' p95 nearly doubled (doc/estimation.md, "The move's search"): off.
+    search_members: int = 0
+    # Spins past it are left to the jitter: struck objects turned at up to 5 rad/s in the
+    # seeded runs.
+    search_spin: float = 6.0
     random_seed: int = -1  # -1: from entropy
 
     def validate(self) -> EstimatorConfig:
@@ -366,9 +388,11 @@ class ParticleFilter:
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
         self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
-        # The older frames are weighed by the spin's walk alone.
+        # The older frames are weighed by the spin's walk and the search.
         self._window = FrameWindow(
-            self.cameras, older_gap=OLDER_FRAME_GAP if config.spin_walk > 0 else None)
+            self.cameras, older_gap=OLDER_FRAME_GAP
+            if config.spin_walk > 0 or config.search_members > 0 else None)
+        self._searched_at = -math.inf  # the stamp of the search's last frame [s]
         self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -385,6 +409,7 @@ class ParticleFilter:
         self._recovery = [_Recovery() for _ in self.cameras]
         self._window.clear()
         self._flying_since = np.full(n, stamp)
+        self._searched_at = -math.inf
 
     @property
     def weights(self) -> np.ndarray:
@@ -572,6 +597,7 @@ class ParticleFilter:
         self._roughen(kept, covariance, own)
         self._move(kept, drawn_turn, flying_since, np.exp(shape_log) >= MOVED_SHAPE_SHARE,
                    applied)
+        self._search(kept, flying_since, applied)
         if injected:
             fresh = self.draw_from_readings(readings, injected, bat_angle)
             kept = BodyState.concatenate([kept, fresh])
@@ -641,6 +667,50 @@ class ParticleFilter:
         if config.spin_walk > 0 and walk_fits(config.move_budget, len(rows), frames,
                                               min(frames, self._window.older.capacity), steps):
             self._walk_spins(kept, rows, frames, current, log_likelihood, step)
+
+    def _search(self, kept: BodyState, flying_since: np.ndarray, applied: float) -> None:
+        """The move's search (:func:`~planar_batting_ros.core.resample_move.search_turns`) for
+        ``search_members`` members of each shape drawn at random, at the frame's first
+        resampling: among the members whose last impact is before the window, since the
+        target ends at a member's last impact and a few frames after a bounce would let it
+        replace the angle and spin the impact gave, from all the frames before, by any that fit
+        those few."""
+        config, window = self.config, self._window
+        if (not config.search_members or self._searched_at >= self.time or not len(window)
+                or not window.used[-1].any()):
+            return
+        self._searched_at = self.time
+        settled = np.flatnonzero(flying_since <= window.stamps[0] + 1e-9)
+        # Up to search_members of each shape: the settled members in random order, by shape.
+        order = settled[np.lexsort((self.rng.random(len(settled)), kept.shape[settled]))]
+        shape = kept.shape[order]
+        first = np.searchsorted(shape, shape)
+        members = order[np.arange(len(order)) - first < config.search_members]
+        if not len(members):
+            return
+
+        spread = window.spread(SEARCH_SPIN_FRAMES)
+
+        def log_likelihood(rows, angle, spin, frames):
+            def weighed(frames_window, count):
+                return window_log_likelihood(
+                    frames_window, self.shapes, self.projection_iterations,
+                    config.likelihood_floor, self.time, applied, self.simulator.gravity, count,
+                    np.arange(len(rows)), kept.position[rows], kept.velocity[rows],
+                    (angle, spin), kept.shape[rows], flying_since[rows])
+
+            if frames == "newest":
+                return weighed(window, 1)
+            if frames == "spread":
+                return weighed(spread, len(spread))
+            older = window.older
+            return weighed(window, len(window)) + (weighed(older, len(older)) if len(older)
+                                                   else 0.0)
+
+        period = self.shapes.symmetry_period[kept.shape[members]]
+        kept.angle[members], kept.angular_velocity[members] = search_turns(
+            log_likelihood, members, kept.angle[members], kept.angular_velocity[members],
+            period, config.search_spin, self.rng)
 
     def _walk_spins(self, kept: BodyState, rows: np.ndarray, frames: int, current,
                     log_likelihood, step) -> None:

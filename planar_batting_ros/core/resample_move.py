@@ -74,6 +74,13 @@ from planar_batting_ros.core.flight import ballistic
 from planar_batting_ros.core.parallel_rows import ROWS_IN_PARALLEL
 
 WINDOW_FRAMES = 10
+# The search's grids: cells of a shape's period of angle, and of spin in [-search_spin,
+# search_spin].
+SEARCH_ANGLE_CELLS = 36
+SEARCH_SPIN_CELLS = 24
+# Frames of the window, spread over it, that the search's spin proposal weighs (a proposal
+# need not weigh all the target does; the frames' span is what tells the spin).
+SEARCH_SPIN_FRAMES = 4
 # [s] between the older frames the spin's walk weighs: WINDOW_FRAMES of them reach 2 s back.
 OLDER_FRAME_GAP = 0.2
 MOVED_SHAPE_SHARE = 0.01
@@ -119,6 +126,14 @@ class FrameWindow:
                 row[0, k] = a, b, math.exp(outlier_log_density(True, a, b, camera))
                 used[0, k] = True
         self._append(stamp, row, used)
+
+    def spread(self, count: int) -> FrameWindow:
+        """A window of ``count`` of these frames, spread from the first to the last."""
+        thinned = FrameWindow(self.cameras, self.capacity)
+        chosen = np.unique(np.linspace(0, len(self) - 1, count).round().astype(np.intp))
+        thinned.stamps = self.stamps[chosen]
+        thinned.readings, thinned.used = self.readings[chosen], self.used[chosen]
+        return thinned
 
     def _append(self, stamp: float, row: np.ndarray, used: np.ndarray) -> None:
         older = self.older
@@ -211,3 +226,76 @@ def walk_fits(budget: int, members: int, frames: int, older_frames: int, steps: 
     after ``steps`` steps over ``frames`` frames: it weighs its proposal in the window and in
     ``older_frames`` older frames, and the members' present state in those older frames."""
     return members * (steps * frames + frames + 2 * older_frames) <= budget
+
+
+def search_turns(log_likelihood, members, angle, spin, period, spin_range, rng):
+    """One independence Metropolis-Hastings step of the (angle, spin) of each of ``members``
+    (M,) (rows of the set), their centres of mass held: the search of the move step.
+
+    The proposal is drawn from the readings. The angle comes from the newest frame on a grid of
+    :data:`SEARCH_ANGLE_CELLS` cells over the member's ``period`` (M,) [rad] (0: the angle is
+    kept, as for the disk, which no camera turns). The spin then comes from
+    :data:`SEARCH_SPIN_FRAMES` frames of the window on a grid of :data:`SEARCH_SPIN_CELLS`
+    cells over ``[-spin_range, spin_range]``. Each is uniform in its cell, so the proposal's
+    density is known wherever it can go, and the acceptance holds the target (the window's
+    and the older frames' likelihood) invariant. The proposal does not depend on the member's
+    own angle and spin. A member lost far from the truth can thus leave at once for the angle
+    the newest frame shows, while the move's jitter only walks. The spin's draw is near
+    uniform: over the window's 0.18 s its peak is narrower than a cell of 0.5 rad/s, and the
+    grid's centres meet only the plateau where every frame but the newest is at the
+    likelihood's floor. The frames after the search sort the spins out.
+
+    ``log_likelihood(members, angle, spin, frames)`` is the members' log-likelihood at those
+    (M,) angles and spins of the newest frame (``frames`` "newest"), of
+    :data:`SEARCH_SPIN_FRAMES` frames spread over the window ("spread"), or of the target
+    ("target"). Returns the members' angles and spins after the step.
+    """
+    m = len(members)
+    angle, spin = np.asarray(angle, dtype=float), np.asarray(spin, dtype=float)
+    new_angle, log_q_new, log_q_old = angle.copy(), np.zeros(m), np.zeros(m)
+    turning = np.flatnonzero(period > 0)
+    if len(turning):
+        width = period[turning] / SEARCH_ANGLE_CELLS
+        grid = (np.arange(SEARCH_ANGLE_CELLS) + 0.5)[None, :] * width[:, None]
+        newest = log_likelihood(np.repeat(members[turning], SEARCH_ANGLE_CELLS),
+                                grid.ravel(), np.repeat(spin[turning], SEARCH_ANGLE_CELLS),
+                                "newest")
+        cells, log_p = _draw_cells(newest.reshape(len(turning), -1), rng)
+        offset = np.mod(angle[turning], period[turning])
+        # The member's whole turns are kept: the outline repeats with the period, the angle's
+        # record of the turns it made does not matter, and a wrap would be a jump of period.
+        new_angle[turning] = angle[turning] - offset + (cells + rng.random(len(turning))) * width
+        old_cells = np.minimum((offset / width).astype(np.intp), SEARCH_ANGLE_CELLS - 1)
+        rows = np.arange(len(turning))
+        log_q_new[turning] = log_p[rows, cells] - np.log(width)
+        log_q_old[turning] = log_p[rows, old_cells] - np.log(width)
+    edges = np.linspace(-spin_range, spin_range, SEARCH_SPIN_CELLS + 1)
+    spin_width = edges[1] - edges[0]
+    centres = edges[:-1] + 0.5 * spin_width
+    # The spins' grids at the proposed angles and at the members' own, in one pass.
+    both = log_likelihood(np.tile(np.repeat(members, SEARCH_SPIN_CELLS), 2),
+                          np.repeat(np.concatenate([new_angle, angle]), SEARCH_SPIN_CELLS),
+                          np.tile(centres, 2 * m), "spread").reshape(2 * m, -1)
+    cells, log_p = _draw_cells(both, rng)
+    new_spin = edges[cells[:m]] + rng.random(m) * spin_width
+    old_cells = np.clip(np.floor((spin - edges[0]) / spin_width).astype(np.intp), 0,
+                        SEARCH_SPIN_CELLS - 1)
+    rows = np.arange(m)
+    log_q_new += log_p[rows, cells[:m]] - math.log(spin_width)
+    # A spin outside the grid cannot be proposed, so no step may leave it for the grid.
+    log_q_old = np.where(np.abs(spin) < spin_range,
+                         log_q_old + log_p[m + rows, old_cells] - math.log(spin_width), -np.inf)
+    target = log_likelihood(np.tile(members, 2), np.concatenate([new_angle, angle]),
+                            np.concatenate([new_spin, spin]), "target")
+    accept = np.log(rng.random(m)) < target[:m] - target[m:] + log_q_old - log_q_new
+    return np.where(accept, new_angle, angle), np.where(accept, new_spin, spin)
+
+
+def _draw_cells(log_weights: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:
+    """One cell of each row of ``log_weights`` (R, K), drawn with probability proportional to
+    ``exp``; returns the cells (R,) and the rows' normalised log-probabilities (R, K)."""
+    log_p = log_weights - log_weights.max(axis=1, keepdims=True)
+    log_p -= np.log(np.exp(log_p).sum(axis=1, keepdims=True))
+    cumulative = np.cumsum(np.exp(log_p), axis=1)
+    cells = (cumulative < rng.random(len(log_p))[:, None] * cumulative[:, -1:]).sum(axis=1)
+    return np.minimum(cells, log_p.shape[1] - 1), log_p

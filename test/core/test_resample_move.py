@@ -18,6 +18,7 @@ from planar_batting_ros.core.resample_move import (
     FrameWindow,
     moved_frames,
     moved_steps,
+    search_turns,
     walk_fits,
     window_log_likelihood,
 )
@@ -241,6 +242,109 @@ def test_further_steps_of_the_move_bring_the_members_nearer_the_flight_they_see(
         assert np.array_equal(kept.position, before.position)
         moved[steps] = off_the_truth(kept, truth)
     assert moved[3] < 0.85 * moved[1], moved
+
+
+# A target over (angle, spin) known exactly, periodic in the angle, and the search's two
+# proposal likelihoods, deliberately not the target's own parts (as the window's frames are
+# not): TOY = (mode angle, mode spin, angle concentration, spin spread, spin's lean on angle).
+TOY = (2.0, 1.0, 4.0, 0.4, 0.8)
+TOY_PERIOD = 2 * math.pi
+
+
+def toy_log_likelihood(rows, angle, spin, frames):
+    mode, spin_mode, kappa, spread, lean = TOY
+    if frames == "newest":
+        return 1.5 * np.cos(angle - mode)
+    if frames == "spread":
+        return -0.5 * ((spin - spin_mode) / 0.7) ** 2
+    return kappa * np.cos(angle - mode) - 0.5 * (
+        (spin - spin_mode - lean * np.sin(angle - mode)) / spread) ** 2
+
+
+def toy_draws(count, rng):
+    """``count`` exact draws of the toy target, each angle given a random number of whole
+    turns."""
+    mode, spin_mode, kappa, spread, lean = TOY
+    angle = rng.vonmises(mode, kappa, count)
+    spin = spin_mode + lean * np.sin(angle - mode) + spread * rng.standard_normal(count)
+    return angle + TOY_PERIOD * rng.integers(-2, 3, count), spin
+
+
+def toy_summary(angle, spin):
+    offset = angle - TOY[0]
+    return np.array([np.mean(np.cos(offset)), np.mean(np.sin(offset)), np.mean(spin),
+                     np.std(spin), np.mean(np.sin(offset) * spin)])
+
+
+def test_the_search_keeps_the_target_it_samples_and_the_turns_it_made():
+    """An independence Metropolis-Hastings step leaves its target as it was: members drawn
+    from the target are still distributed as the target after the search, though most of
+    them moved. Drop the proposal's densities from the acceptance and the spins narrow to
+    the proposal's liking (their spread by 18 of these standard errors, about the standard
+    error of a difference of two such summaries, 1.2-1.7 times it)."""
+    rng = np.random.default_rng(11)
+    count = 40_000
+    angle, spin = toy_draws(count, rng)
+    new_angle, new_spin = search_turns(toy_log_likelihood, np.arange(count), angle, spin,
+                                       np.full(count, TOY_PERIOD), 6.0, rng)
+    moved = new_spin != spin
+    assert 0.3 < moved.mean() < 0.95, moved.mean()
+    standard_errors = np.array([0.003, 0.004, 0.004, 0.003, 0.004])
+    difference = toy_summary(new_angle, new_spin) - toy_summary(*toy_draws(count, rng))
+    assert np.all(np.abs(difference) < 5 * standard_errors), difference / standard_errors
+    # Whole turns are the member's own: only the angle within the period is proposed.
+    assert np.array_equal(np.floor(new_angle / TOY_PERIOD), np.floor(angle / TOY_PERIOD))
+
+
+def test_the_search_takes_members_far_from_the_target_into_it_in_one_step():
+    """Every member 2 rad and 3 rad/s off the mode, 45 nats below it: one step takes nearly
+    all of them into the target's bulk (the move's jitter only walks there); spins past the
+    grid, which the proposal never gives, are never left."""
+    rng = np.random.default_rng(12)
+    count = 2000
+    angle, spin = np.full(count, TOY[0] + 2.0), np.full(count, TOY[1] - 3.0)
+    spin[:100] = 7.0  # past the grid of [-6, 6]
+    new_angle, new_spin = search_turns(toy_log_likelihood, np.arange(count), angle, spin,
+                                       np.full(count, TOY_PERIOD), 6.0, rng)
+    gained = (toy_log_likelihood(None, new_angle, new_spin, "target")
+              - toy_log_likelihood(None, angle, spin, "target"))
+    assert np.mean(gained[100:] > 30) > 0.95, np.mean(gained[100:] > 30)
+    assert np.all(new_spin[:100] == 7.0) and np.all(new_angle[:100] == angle[:100])
+
+
+def members_turned_wrong_on_a_flight(search_members: int, since_impact: float = np.inf):
+    """200 members of an ellipse on a window's flight, all 1.2 rad and 1.5 rad/s off the
+    truth (a small set that lost the true shape's angle and spin), their last impact
+    ``since_impact`` [s] before the newest frame; the filter's search run once on them.
+    Returns each member's angle off the truth's (modulo the ellipse's period) and spin off."""
+    rng = np.random.default_rng(6)
+    ellipse = SHAPES.names.index("ellipse_0.75x0.33")
+    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6, [ellipse])
+    pf, body = filter_watching(truth, WINDOW_FRAMES, EstimatorConfig(
+        particle_count=200, search_members=search_members), rng)
+    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (200, 1)))
+    kept.angle += 1.2
+    kept.angular_velocity -= 1.5
+    pf._search(kept, np.full(len(kept), pf.time - since_impact), 1.0)
+    assert np.array_equal(kept.position, np.tile(body.position, (200, 1)))
+    period = SHAPES.symmetry_period[ellipse]
+    off = np.mod(kept.angle - body.angle[0] + period / 2, period) - period / 2
+    return off, kept.angular_velocity - body.angular_velocity[0]
+
+
+def test_the_search_finds_a_lost_shapes_angle_from_the_frames():
+    """The members the search is given, 1.2 rad off, all leave for an angle drawn from the
+    newest frame of two cameras, most of them within a few of its cells of the truth. Their
+    spins are drawn near uniformly: over the window's 0.18 s the spin's peak is narrower
+    than the grid's cells of 0.5 rad/s and stands 2 nats above a plateau (every frame but the
+    newest at the likelihood's floor), so the frames after the search pick the spin.
+    Members whose last impact is in the window are left to the jitter."""
+    angle_off, spin_off = members_turned_wrong_on_a_flight(search_members=200)
+    assert np.all(np.abs(angle_off - 1.2) > 1e-9)
+    assert np.median(np.abs(angle_off)) < 0.25 and np.mean(np.abs(angle_off) < 0.1) > 0.25, (
+        np.quantile(np.abs(angle_off), [0.25, 0.5, 0.75]))
+    angle_off, spin_off = members_turned_wrong_on_a_flight(200, since_impact=0.1)
+    assert np.allclose(angle_off, 1.2) and np.allclose(spin_off, -1.5)
 
 
 def test_predicting_through_an_impact_marks_only_the_particles_struck():
