@@ -260,8 +260,9 @@ class EstimatorConfig:
     spin_walk: float = 0.0
     # The move's search (resample_move.search_turns): so many members of each shape, once a
     # frame, get an angle and a spin proposed from the readings. 4 passes the N = 200 log
-    # score, claims and ellipse rows on seeds 0-19, but Table I's closed-loop passes fell with
-    # it, and the updates' p95 nearly doubled (doc/estimation.md, "The move's search"): off.
+    # score, claims and ellipse rows on seeds 0-19 with Table I held, but the updates' p95
+    # nearly doubles and N = 2,000 loses a few points of the shape rows (doc/estimation.md,
+    # "The move's search"): off.
     search_members: int = 0
     # Spins past it are left to the jitter: struck objects turned at up to 5 rad/s in the
     # seeded runs.
