@@ -75,11 +75,11 @@ the members part, as their outlines touch differently. One update,
      :func:`~planar_batting_ros.core.resample_move.search_turns`): at a frame's first
      resampling, a few members of each shape drawn at random are proposed an angle from the
      newest frame and a spin from the window, kept with the Metropolis-Hastings probability
-     of the window and the older frames. A small set loses
-     the true shape's angle and spin, and no jitter finds them again: of the 11 first serves
-     of seeds 0-19 on which N = 200 had less than 0.9 on the true shape 3 s after the serve,
-     in 6 its members were then all 0.5-1.5 rad off its angle (the disk's 2.1 rad/s off its
-     spin), and in 3 more the set had lost the object;
+     of the window and the older frames. A small set loses the true shape's angle and spin,
+     and no jitter finds them again: of the 11 first serves of seeds 0-19 on which N = 200
+     had less than 0.9 on the true shape 3 s after the serve, in 6 its members were then all
+     0.5-1.5 rad off its angle (the disk's 2.1 rad/s off its spin), and in 3 more the set had
+     lost the object;
    - *recovery* (augmented MCL), per camera: short- and long-term averages of the set's mean
      likelihood of that camera's readings, ``w_fast`` and ``w_slow``; when ``w_fast`` falls well
      below ``w_slow`` for any camera (the set no longer explains its readings: after a drain and
@@ -623,10 +623,8 @@ class ParticleFilter:
             return
 
         def log_likelihood(turn, window=self._window):
-            return window_log_likelihood(
-                window, self.shapes, self.projection_iterations, config.likelihood_floor,
-                self.time, applied, self.simulator.gravity, frames, rows, kept.position,
-                kept.velocity, turn, kept.shape, flying_since)
+            return self._weigh_window(window, frames, applied, rows, kept.position,
+                                      kept.velocity, turn, kept.shape, flying_since)
 
         def step(angle, spin, current, target=log_likelihood):
             """One Metropolis-Hastings step to the members' proposed (angle, spin) (arrays over
@@ -669,6 +667,15 @@ class ParticleFilter:
                                               min(frames, self._window.older.capacity), steps):
             self._walk_spins(kept, rows, frames, current, log_likelihood, step)
 
+    def _weigh_window(self, window: FrameWindow, frames: int, applied: float, rows, position,
+                      velocity, turn, shape, flying_since) -> np.ndarray:
+        """:func:`~planar_batting_ros.core.resample_move.window_log_likelihood` of ``rows`` of
+        the arrays given, with this filter's shapes, cameras, floor, time and gravity."""
+        return window_log_likelihood(
+            window, self.shapes, self.projection_iterations, self.config.likelihood_floor,
+            self.time, applied, self.simulator.gravity, frames, rows, position, velocity, turn,
+            shape, flying_since)
+
     def _search(self, kept: BodyState, flying_since: np.ndarray, applied: float) -> None:
         """The move's search (:func:`~planar_batting_ros.core.resample_move.search_turns`) for
         ``search_members`` members of each shape drawn at random, at the frame's first
@@ -694,11 +701,9 @@ class ParticleFilter:
 
         def log_likelihood(rows, angle, spin, frames):
             def weighed(frames_window, count):
-                return window_log_likelihood(
-                    frames_window, self.shapes, self.projection_iterations,
-                    config.likelihood_floor, self.time, applied, self.simulator.gravity, count,
-                    np.arange(len(rows)), kept.position[rows], kept.velocity[rows],
-                    (angle, spin), kept.shape[rows], flying_since[rows])
+                return self._weigh_window(frames_window, count, applied, np.arange(len(rows)),
+                                          kept.position[rows], kept.velocity[rows],
+                                          (angle, spin), kept.shape[rows], flying_since[rows])
 
             if frames == "newest":
                 return weighed(window, 1)
