@@ -25,6 +25,6 @@ estimator:
     move_budget: 10000
     move_steps: 1
     spin_walk: 0.0
-    search_members: 0
+    search_members: 4
     search_spin: 6.0
     random_seed: -1

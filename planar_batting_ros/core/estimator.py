@@ -71,11 +71,13 @@ the members part, as their outlines touch differently. One update,
      reading to weigh. A last step walks each member's spin (``spin_walk``), weighed by the
      window and by older frames 2 s back (off by default): a shape collapsed onto one member
      had no spread of spin left to find the true one with;
-   - *searching* (``search_members``, off by default,
+   - *searching* (``search_members``, in small sets,
      :func:`~planar_batting_ros.core.resample_move.search_turns`): at a frame's first
      resampling, a few members of each shape drawn at random are proposed an angle from the
      newest frame and a spin from the window, kept with the Metropolis-Hastings probability
-     of the window and the older frames. A small set loses the true shape's angle and spin,
+     of the window and the older frames. Its cost is fixed, and it runs where the move's
+     budget has room for it after a move of the whole set: below 1,000 particles at the
+     default budget. A small set loses the true shape's angle and spin,
      and no jitter finds them again: of the 11 first serves of seeds 0-19 on which N = 200
      had less than 0.9 on the true shape 3 s after the serve, in 6 its members were then all
      0.5-1.5 rad off its angle (the disk's 2.1 rad/s off its spin), and in 3 more the set had
@@ -119,6 +121,7 @@ from planar_batting_ros.core.resample_move import (
     moved_frames,
     moved_steps,
     search_turns,
+    searched_per_shape,
     walk_fits,
     window_log_likelihood,
 )
@@ -206,8 +209,8 @@ PARAMETERS = {
                    1, 100),
     "spin_walk": ("stddev of the move's random walk on each member's spin (0: none) [rad/s]",
                   0.0, 10.0),
-    "search_members": ("members of each shape whose angle and spin the move searches for, "
-                       "once a frame (0: no search)", 0, 1_000_000),
+    "search_members": ("most members of each shape whose angle and spin the move searches "
+                       "for, once a frame, as its budget allows (0: no search)", 0, 1_000_000),
     "search_spin": ("largest spin the move's search proposes [rad/s]", 0.1, 100.0),
     "random_seed": ("seed of the filter's draws; -1: from entropy", -1, 2**31 - 1),
 }
@@ -258,12 +261,13 @@ class EstimatorConfig:
     # N = 200 log score and ellipse rows on seeds 0-19 and keeps Table I on the default world,
     # but the paper's world batted worse with it (doc/estimation.md, "The spin's walk").
     spin_walk: float = 0.0
-    # The move's search (resample_move.search_turns): so many members of each shape, once a
-    # frame, get an angle and a spin proposed from the readings. 4 passes the N = 200 log
-    # score, claims and ellipse rows on seeds 0-19 with Table I held, but the updates' p95
-    # nearly doubles and N = 2,000 loses a few points of the shape rows (doc/estimation.md,
-    # "The move's search"): off.
-    search_members: int = 0
+    # The move's search (resample_move.search_turns): up to so many members of each shape,
+    # once a frame, get an angle and a spin proposed from the readings, as the move's budget
+    # has room (resample_move.searched_per_shape: at the default budget, 4 at N = 200, none
+    # from N = 1,000). 4 passes the N = 200 log score, claims and ellipse rows on seeds 0-19
+    # with Table I held; at N = 2,000 it would nearly double the updates' p95 and cost a few
+    # points of the shape rows (doc/estimation.md, "The move's search in small sets").
+    search_members: int = 4
     # Spins past it are left to the jitter: struck objects turned at up to 5 rad/s in the
     # seeded runs.
     search_spin: float = 6.0
@@ -389,10 +393,15 @@ class ParticleFilter:
         self.frames = 0
         self._recovery = [_Recovery() for _ in self.cameras]
         self._track = CrossingTrack(np.asarray(world.gravity, dtype=float))
+        # Members of each shape the search takes, as the move's budget leaves room at this
+        # set's size.
+        self._searched_per_shape = searched_per_shape(
+            config.move_budget, self.pose_count * self.shape_count, self.shape_count,
+            config.search_members)
         # The older frames are weighed by the spin's walk and the search.
         self._window = FrameWindow(
             self.cameras, older_gap=OLDER_FRAME_GAP
-            if config.spin_walk > 0 or config.search_members > 0 else None)
+            if config.spin_walk > 0 or self._searched_per_shape > 0 else None)
         self._searched_at = -math.inf  # the stamp of the search's last frame [s]
         self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
 
@@ -683,17 +692,17 @@ class ParticleFilter:
         target ends at a member's last impact and a few frames after a bounce would let it
         replace the angle and spin the impact gave, from all the frames before, by any that fit
         those few."""
-        config, window = self.config, self._window
-        if (not config.search_members or self._searched_at >= self.time or not len(window)
+        config, window, per_shape = self.config, self._window, self._searched_per_shape
+        if (not per_shape or self._searched_at >= self.time or not len(window)
                 or not window.used[-1].any()):
             return
         self._searched_at = self.time
         settled = np.flatnonzero(flying_since <= window.stamps[0] + 1e-9)
-        # Up to search_members of each shape: the settled members in random order, by shape.
+        # Up to per_shape of each shape: the settled members in random order, by shape.
         order = settled[np.lexsort((self.rng.random(len(settled)), kept.shape[settled]))]
         shape = kept.shape[order]
         first = np.searchsorted(shape, shape)
-        members = order[np.arange(len(order)) - first < config.search_members]
+        members = order[np.arange(len(order)) - first < per_shape]
         if not len(members):
             return
 

@@ -51,7 +51,10 @@ The window is the last :data:`WINDOW_FRAMES` frames, shortened to what the filte
 :data:`MOVED_SHAPE_SHARE` of the posterior or more: the others' outlines no longer explain the
 readings, and moving them changes nothing the belief shows), and the steps are as many of the
 filter's ``move_steps`` as the budget then allows; the walk, when the budget has room for it
-after them (at N = 200, not at N = 2,000: there it doubled the p95 latency in the graph).
+after them (at N = 200, not at N = 2,000: there it doubled the p95 latency in the graph). The
+search (:func:`search_turns`) costs the same at any set size; it takes the members the budget
+leaves after a move of the whole set (:func:`searched_per_shape`: 4 of each shape at N = 200,
+none from N = 1,000).
 """
 
 from __future__ import annotations
@@ -226,6 +229,19 @@ def walk_fits(budget: int, members: int, frames: int, older_frames: int, steps: 
     after ``steps`` steps over ``frames`` frames: it weighs its proposal in the window and in
     ``older_frames`` older frames, and the members' present state in those older frames."""
     return members * (steps * frames + frames + 2 * older_frames) <= budget
+
+
+def searched_per_shape(budget: int, set_size: int, shape_count: int, most: int) -> int:
+    """Members of each shape (at most ``most``) the search may take within ``budget``
+    member-frames, after a move of the whole set of ``set_size`` over the window: a member
+    costs its angle's grid on one frame, its spin's grid at the proposed and at its own angle
+    on :data:`SEARCH_SPIN_FRAMES` frames, and its target at both on the window and as many
+    older frames. The search's cost does not grow with the set, the move's does: a small set,
+    which needs the search, has room for it."""
+    member = (SEARCH_ANGLE_CELLS + 2 * SEARCH_SPIN_CELLS * SEARCH_SPIN_FRAMES
+              + 2 * 2 * WINDOW_FRAMES)
+    room = budget - set_size * WINDOW_FRAMES
+    return max(0, min(most, room // (member * shape_count)))
 
 
 def search_turns(log_likelihood, members, angle, spin, period, spin_range, rng):

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planar_batting_ros.core import camera as camera_model
+from planar_batting_ros.core import estimator as estimator_module
 from planar_batting_ros.core.config import WorldConfig
 from planar_batting_ros.core.estimator import EstimatorConfig, ParticleFilter
 from planar_batting_ros.core.joint_track import JointTrack
@@ -19,6 +20,7 @@ from planar_batting_ros.core.resample_move import (
     moved_frames,
     moved_steps,
     search_turns,
+    searched_per_shape,
     walk_fits,
     window_log_likelihood,
 )
@@ -320,8 +322,9 @@ def members_turned_wrong_on_a_flight(search_members: int, since_impact: float = 
     rng = np.random.default_rng(6)
     ellipse = SHAPES.names.index("ellipse_0.75x0.33")
     truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6, [ellipse])
+    # A budget with room for every member the test asks for.
     pf, body = filter_watching(truth, WINDOW_FRAMES, EstimatorConfig(
-        particle_count=200, search_members=search_members), rng)
+        particle_count=200, search_members=search_members, move_budget=10_000_000), rng)
     kept = BodyState.from_matrix(np.tile(body.as_matrix(), (200, 1)))
     kept.angle += 1.2
     kept.angular_velocity -= 1.5
@@ -345,6 +348,55 @@ def test_the_search_finds_a_lost_shapes_angle_from_the_frames():
         np.quantile(np.abs(angle_off), [0.25, 0.5, 0.75]))
     angle_off, spin_off = members_turned_wrong_on_a_flight(200, since_impact=0.1)
     assert np.allclose(angle_off, 1.2) and np.allclose(spin_off, -1.5)
+
+
+def searched_member_frames(config: EstimatorConfig) -> tuple[int, int]:
+    """(members searched, member-frames weighed) by one search of ``config``'s filter on 2.2 s
+    of an ellipse's flight (the window and its older frames full), every member settled and
+    every shape with as many members as the set has poses."""
+    rng = np.random.default_rng(8)
+    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
+                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    pf, body = filter_watching(truth, 110, config, rng)
+    kept = BodyState.from_matrix(np.tile(body.as_matrix(), (pf.pose_count * len(SHAPES), 1)))
+    kept.shape[:] = np.tile(np.arange(len(SHAPES)), pf.pose_count)
+    weighed, searched = [], []
+    weigh = pf._weigh_window
+
+    def counted(window, frames, applied, rows, *state):
+        weighed.append(len(rows) * frames)
+        return weigh(window, frames, applied, rows, *state)
+
+    def search(log_likelihood, members, *args):
+        searched.append(len(members))
+        return search_turns(log_likelihood, members, *args)
+
+    pf._weigh_window = counted
+    estimator_module.search_turns, saved = search, estimator_module.search_turns
+    try:
+        pf._search(kept, np.full(len(kept), -np.inf), 1.0)
+    finally:
+        estimator_module.search_turns = saved
+    return sum(searched), sum(weighed)
+
+
+@settings(max_examples=6, deadline=None)
+@given(particles=st.sampled_from([70, 200, 350, 700, 1400]),
+       budget=st.sampled_from([2_000, 10_000, 40_000]), most=st.integers(1, 12))
+def test_the_search_weighs_within_what_the_moves_budget_leaves(particles, budget, most):
+    """A search takes up to ``search_members`` of each shape, as many as fit in the
+    member-frames the move's budget leaves after a move of the whole set over the window,
+    and weighs no more than those: a set below 1,000 searches at the default budget, a set of
+    2,000 does not, however long the run has gone."""
+    config = EstimatorConfig(particle_count=particles, move_budget=budget,
+                             search_members=most)
+    set_size = particles // len(SHAPES) * len(SHAPES)
+    per_shape = searched_per_shape(budget, set_size, len(SHAPES), most)
+    members, member_frames = searched_member_frames(config)
+    assert members == per_shape * len(SHAPES)
+    assert member_frames <= max(budget - set_size * WINDOW_FRAMES, 0)
+    assert searched_per_shape(10_000, 196, len(SHAPES), 4) == 4
+    assert searched_per_shape(10_000, 1995, len(SHAPES), 4) == 0
 
 
 def test_predicting_through_an_impact_marks_only_the_particles_struck():
