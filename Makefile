@@ -40,7 +40,7 @@ PACKAGE_SOURCES := setup.py setup.cfg package.xml resource/planar_batting_ros \
 	$(wildcard config/*.yaml launch/*.py)
 KERNEL_SOURCES := $(addprefix planar_batting_ros/core/,shapes.py contact_geometry.py camera.py \
 	moments.py flight.py roughening.py warm_up.py parallel_rows.py impact.py projection.py \
-	event_loop.py bat.py estimator.py resample_move.py)
+	event_loop.py bat.py estimator.py resample_move.py rays.py)
 
 .PHONY: install test run colcon-check clean distclean
 

@@ -25,9 +25,10 @@ import numpy as np
 from planar_batting_ros.core import camera, resample_move
 from planar_batting_ros.core.bat import BatMotion
 from planar_batting_ros.core.config import WorldConfig
-from planar_batting_ros.core.estimator import _member_kernels, _tempering_search, cross_rays
+from planar_batting_ros.core.estimator import _member_kernels, _tempering_search
 from planar_batting_ros.core.moments import weighted_moments
 from planar_batting_ros.core.physics import Simulator
+from planar_batting_ros.core.rays import cross_rays
 from planar_batting_ros.core.roughening import weighted_state_covariance
 from planar_batting_ros.core.shapes import ShapeCatalog
 from planar_batting_ros.core.state import BodyState

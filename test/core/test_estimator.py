@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from scipy.stats import kstest, multivariate_normal
+from scipy.stats import multivariate_normal
 
 from planar_batting_ros.core import camera as camera_model
 from planar_batting_ros.core.bat import BatMotion
@@ -25,7 +25,6 @@ from planar_batting_ros.core.estimator import (
     _member_kernels,
     _pair_members,
     gaussian_entropy,
-    on_ray,
     plausible_motion,
 )
 from planar_batting_ros.core.joint_track import JointTrack
@@ -368,36 +367,6 @@ def test_readings_whose_rays_cross_off_the_table_still_draw_hypotheses_on_it():
     assert np.all((x_lo <= x) & (x <= x_hi) & (y_lo <= y) & (y <= y_hi))
     u = side.focal_length * (y - side.center[1]) / (x - side.center[0])
     assert abs(np.median(u) - centres[0]) < 0.05
-
-
-def _stretch_on_table(u, camera, box):
-    """Ends of each bearing's ray on the table: x where it crosses y_low and y_high."""
-    x_lo, x_hi, y_lo, y_hi = box
-    with np.errstate(divide="ignore"):
-        ends = camera.center[0] + (np.array([[y_lo], [y_hi]]) - camera.center[1]) \
-            * camera.focal_length / u
-    return np.maximum(x_lo, ends.min(axis=0)), np.minimum(x_hi, ends.max(axis=0))
-
-
-@pytest.mark.parametrize("centre", [0.53, -0.75])
-def test_points_on_rays_are_on_the_table_and_uniform_along_each_rays_stretch(centre):
-    """A ray whose stretch on the table is empty is re-drawn; the others keep their bearing,
-    and the depth is uniform along the stretch. At 0.53 the rays leave the table through the
-    ceiling, at -0.75 below the drain height."""
-    camera, box = WORLD.cameras[0], WORLD.table_box()
-    spread = camera.noise_stddev / math.sqrt(2.0)
-    rng = np.random.default_rng(6)
-    bearings = centre + spread * rng.standard_normal(40000)
-    x, y = on_ray(camera, bearings, spread, box, rng)
-    x_lo, x_hi, y_lo, y_hi = box
-    assert np.all((x_lo - 1e-9 <= x) & (x <= x_hi + 1e-9) & (y_lo - 1e-9 <= y)
-                  & (y <= y_hi + 1e-9))
-    u = camera.focal_length * (y - camera.center[1]) / (x - camera.center[0])
-    lo, hi = _stretch_on_table(bearings, camera, box)
-    crossing = hi > lo
-    assert np.allclose(u[crossing], bearings[crossing], atol=1e-9)
-    lo, hi = _stretch_on_table(u, camera, box)
-    assert kstest((x - lo) / (hi - lo), "uniform").pvalue > 1e-3
 
 
 def test_every_draw_comes_from_the_seeded_generator():
