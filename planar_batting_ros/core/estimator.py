@@ -191,7 +191,8 @@ PARAMETERS = {
     "max_prediction_step": ("longest physics step of the prediction [s]", 1e-3, 0.1),
     "tempering_stages": ("most steps a sharp frame's likelihood is applied in (1: at once)",
                          1, 20),
-    "move_budget": ("member-frames the move step after a resampling may weigh (0: no move)",
+    "move_budget": ("member-frames the move step after a resampling may weigh, its search "
+                    "included (0: no move)",
                     0, 10_000_000),
     "move_steps": ("most Metropolis-Hastings steps of the move step, as its budget allows",
                    1, 100),
@@ -236,7 +237,8 @@ class EstimatorConfig:
     # at once it collapsed small sets onto one pose, off the truth and sure of it.
     tempering_stages: int = 4
     # The move step after each resampling (:mod:`~planar_batting_ros.core.resample_move`):
-    # with some 3 shapes in play, all 10 frames of its window at N = 2,000 and one at 20,000.
+    # with some 3 shapes in play, all 10 frames of its window at N = 2,000 and one at 20,000;
+    # its search, what a move of the whole set leaves (search_members below).
     move_budget: int = 10_000
     # Steps of the move within that budget. Three pass the N = 200 log score and ellipse rows
     # (one step at N = 2,000 while two shapes or more are in play), but Table I's closed-loop
