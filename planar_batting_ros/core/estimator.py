@@ -422,10 +422,12 @@ class ParticleFilter:
     @particles.setter
     def particles(self, particles: BodyState) -> None:
         """A set put in from outside (a look-ahead's copy, a test's) has no past here: the
-        move step weighs none of the frames before it."""
+        move step weighs none of the frames before it, and the search has not run on it (a
+        look-ahead's copy forked again at an earlier time searches as the live set does)."""
         self._particles = particles
         self._window.clear()
         self._flying_since = np.full(len(particles), -np.inf)
+        self._searched_at = -math.inf
 
     # -- one update -------------------------------------------------------------------------
 

@@ -137,14 +137,17 @@ def test_the_older_frames_are_those_that_left_the_window_one_per_gap():
     assert len(window) == 0 and len(older) == 0
 
 
-def filter_watching(truth: BodyState, frames: int, config: EstimatorConfig, rng):
-    """A filter whose window (and its older frames) has taken ``frames`` noisy frames of
-    ``truth``'s free flight from 1 s; (filter, the truth at the last frame)."""
-    pf = ParticleFilter(config, WORLD, SIMULATOR, rng)
-    pf.initialize(0.9, 0.0)
+def filter_watching(truth: BodyState, frames: int, config: EstimatorConfig, rng,
+                    pf: ParticleFilter | None = None, start: float = 1.0):
+    """A filter (``pf``, else a new one) whose window (and its older frames) has taken
+    ``frames`` noisy frames of ``truth``'s free flight from ``start`` [s]; (filter, the truth
+    at the last frame)."""
+    if pf is None:
+        pf = ParticleFilter(config, WORLD, SIMULATOR, rng)
+        pf.initialize(start - 0.1, 0.0)
     body = truth.copy()
     for f in range(frames):
-        stamp = 1.0 + f * FRAME
+        stamp = start + f * FRAME
         if f:
             SIMULATOR.fly(body, FRAME)
         pf.time = stamp
@@ -397,6 +400,35 @@ def test_the_search_weighs_within_what_the_moves_budget_leaves(particles, budget
     assert member_frames <= max(budget - set_size * WINDOW_FRAMES, 0)
     assert searched_per_shape(10_000, 196, len(SHAPES), 4) == 4
     assert searched_per_shape(10_000, 1995, len(SHAPES), 4) == 0
+
+
+def test_a_set_put_in_from_outside_is_searched_afresh():
+    """A look-ahead forks its filter copy from the live set at each decision, at the live
+    set's time, which can be before the frames the copy searched at the last decision: a set
+    put in has no past, and the copy searches it at its next resampling as a live set is."""
+    rng = np.random.default_rng(9)
+    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
+                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    config = EstimatorConfig(particle_count=200)
+    pf, body = filter_watching(truth, WINDOW_FRAMES, config, rng, start=2.0)
+    searched = []
+
+    def search(log_likelihood, members, *args):
+        searched.append(pf.time)
+        return search_turns(log_likelihood, members, *args)
+
+    estimator_module.search_turns, saved = search, estimator_module.search_turns
+    try:
+        for start in (2.0, 1.0):  # the second fork at an earlier time
+            kept = BodyState.from_matrix(np.tile(body.as_matrix(), (pf.pose_count, 1)))
+            kept.shape[:] = np.tile(np.arange(len(SHAPES)), pf.pose_count // len(SHAPES))
+            if start < 2.0:
+                pf.particles = kept.copy()
+                filter_watching(truth, WINDOW_FRAMES, config, rng, pf=pf, start=start)
+            pf._search(kept, np.full(len(kept), -np.inf), 1.0)
+    finally:
+        estimator_module.search_turns = saved
+    assert searched == [2.0 + (WINDOW_FRAMES - 1) * FRAME, 1.0 + (WINDOW_FRAMES - 1) * FRAME]
 
 
 def test_predicting_through_an_impact_marks_only_the_particles_struck():
