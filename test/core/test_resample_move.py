@@ -4,7 +4,7 @@ choice it drives, and the impacts that cut a member's window short."""
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planar_batting_ros.core import camera as camera_model
@@ -386,17 +386,20 @@ def searched_member_frames(config: EstimatorConfig) -> tuple[int, int]:
 @settings(max_examples=6, deadline=None)
 @given(particles=st.sampled_from([70, 200, 350, 700, 1400]),
        budget=st.sampled_from([2_000, 10_000, 40_000]), most=st.integers(1, 12))
+@example(particles=70, budget=40_000, most=11)  # more room than the shapes have members
+@example(particles=200, budget=10_000, most=4)  # the default
 def test_the_search_weighs_within_what_the_moves_budget_leaves(particles, budget, most):
-    """A search takes up to ``search_members`` of each shape, as many as fit in the
-    member-frames the move's budget leaves after a move of the whole set over the window,
-    and weighs no more than those: a set below 1,000 searches at the default budget, a set of
-    2,000 does not, however long the run has gone."""
+    """A search takes up to ``search_members`` of each shape (of those the shape has), as many
+    as fit in the member-frames the move's budget leaves after a move of the whole set over
+    the window, and weighs no more than those: a set below 1,000 searches at the default
+    budget, a set of 2,000 does not, however long the run has gone."""
     config = EstimatorConfig(particle_count=particles, move_budget=budget,
                              search_members=most)
     set_size = particles // len(SHAPES) * len(SHAPES)
     per_shape = searched_per_shape(budget, set_size, len(SHAPES), most)
     members, member_frames = searched_member_frames(config)
-    assert members == per_shape * len(SHAPES)
+    # A shape has as many members as the set has poses.
+    assert members == min(per_shape, particles // len(SHAPES)) * len(SHAPES)
     assert member_frames <= max(budget - set_size * WINDOW_FRAMES, 0)
     assert searched_per_shape(10_000, 196, len(SHAPES), 4) == 4
     assert searched_per_shape(10_000, 1995, len(SHAPES), 4) == 0
