@@ -679,11 +679,12 @@ class ParticleFilter:
 
     def _search(self, kept: BodyState, flying_since: np.ndarray, applied: float) -> None:
         """The move's search (:func:`~planar_batting_ros.core.resample_move.search_turns`) for
-        ``search_members`` members of each shape drawn at random, at the frame's first
-        resampling: among the members whose last impact is before the window, since the
-        target ends at a member's last impact and a few frames after a bounce would let it
-        replace the angle and spin the impact gave, from all the frames before, by any that fit
-        those few."""
+        up to ``search_members`` members of each shape, as the move's budget has room
+        (:func:`~planar_batting_ros.core.resample_move.searched_per_shape`), drawn at random
+        at the frame's first resampling: among the members whose last impact is before the
+        window, since the target ends at a member's last impact and a few frames after a
+        bounce would let it replace the angle and spin the impact gave, from all the frames
+        before, by any that fit those few."""
         config, window, per_shape = self.config, self._window, self._searched_per_shape
         if (not per_shape or self._searched_at >= self.time or not len(window)
                 or not window.used[-1].any()):

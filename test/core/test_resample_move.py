@@ -1,6 +1,7 @@
 """The filter's move step: the window's likelihood the long way, the Metropolis-Hastings
 choice it drives, and the impacts that cut a member's window short."""
 
+import contextlib
 import math
 
 import numpy as np
@@ -137,6 +138,11 @@ def test_the_older_frames_are_those_that_left_the_window_one_per_gap():
     assert len(window) == 0 and len(older) == 0
 
 
+# An ellipse in free flight: its angle matters and repeats every half turn.
+ELLIPSE = SHAPES.names.index("ellipse_0.75x0.33")
+ELLIPSE_IN_FLIGHT = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6, [ELLIPSE])
+
+
 def filter_watching(truth: BodyState, frames: int, config: EstimatorConfig, rng,
                     pf: ParticleFilter | None = None, start: float = 1.0):
     """A filter (``pf``, else a new one) whose window (and its older frames) has taken
@@ -164,8 +170,7 @@ def members_spun_wrong_on_a_long_flight(spin_off: float, walk: float, moves: int
     [rad/s], the window's older frames weighed or (``older`` False) dropped. Returns each
     member's spin less the truth's."""
     rng = np.random.default_rng(5)
-    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
-                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    truth = ELLIPSE_IN_FLIGHT
     pf, body = filter_watching(truth, 110, EstimatorConfig(particle_count=200, spin_walk=walk),
                                rng)
     if not older:
@@ -197,8 +202,7 @@ def members_jittered_about_a_flight(steps: int, count: int = 700, drawn_off: flo
     off the truth's and jittered: (filter, members, (angle, spin) as drawn, the members as
     jittered, the truth's (angle, spin))."""
     rng = np.random.default_rng(3)
-    truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5,
-                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    truth = BodyState.from_arrays([3.5], [5.0], 0.4, [0.3], [-0.2], 1.5, [ELLIPSE])
     # Without the spin's walk: these are the first step's and the donors' tests.
     pf, body = filter_watching(truth, WINDOW_FRAMES, EstimatorConfig(
         particle_count=count, move_steps=steps, spin_walk=0.0), rng)
@@ -323,8 +327,7 @@ def members_turned_wrong_on_a_flight(search_members: int, since_impact: float = 
     ``since_impact`` [s] before the newest frame; the filter's search run once on them.
     Returns each member's angle off the truth's (modulo the ellipse's period) and spin off."""
     rng = np.random.default_rng(6)
-    ellipse = SHAPES.names.index("ellipse_0.75x0.33")
-    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6, [ellipse])
+    truth = ELLIPSE_IN_FLIGHT
     # A budget with room for every member the test asks for.
     pf, body = filter_watching(truth, WINDOW_FRAMES, EstimatorConfig(
         particle_count=200, search_members=search_members, move_budget=10_000_000), rng)
@@ -333,7 +336,7 @@ def members_turned_wrong_on_a_flight(search_members: int, since_impact: float = 
     kept.angular_velocity -= 1.5
     pf._search(kept, np.full(len(kept), pf.time - since_impact), 1.0)
     assert np.array_equal(kept.position, np.tile(body.position, (200, 1)))
-    period = SHAPES.symmetry_period[ellipse]
+    period = SHAPES.symmetry_period[ELLIPSE]
     off = np.mod(kept.angle - body.angle[0] + period / 2, period) - period / 2
     return off, kept.angular_velocity - body.angular_velocity[0]
 
@@ -353,13 +356,26 @@ def test_the_search_finds_a_lost_shapes_angle_from_the_frames():
     assert np.allclose(angle_off, 1.2) and np.allclose(spin_off, -1.5)
 
 
+@contextlib.contextmanager
+def searches_noted(note):
+    """Within it, each search of any filter calls ``note(members)`` before it runs."""
+    def search(log_likelihood, members, *args):
+        note(members)
+        return search_turns(log_likelihood, members, *args)
+
+    estimator_module.search_turns, saved = search, estimator_module.search_turns
+    try:
+        yield
+    finally:
+        estimator_module.search_turns = saved
+
+
 def searched_member_frames(config: EstimatorConfig) -> tuple[int, int]:
     """(members searched, member-frames weighed) by one search of ``config``'s filter on 2.2 s
     of an ellipse's flight (the window and its older frames full), every member settled and
     every shape with as many members as the set has poses."""
     rng = np.random.default_rng(8)
-    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
-                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    truth = ELLIPSE_IN_FLIGHT
     pf, body = filter_watching(truth, 110, config, rng)
     kept = BodyState.from_matrix(np.tile(body.as_matrix(), (pf.pose_count * len(SHAPES), 1)))
     kept.shape[:] = np.tile(np.arange(len(SHAPES)), pf.pose_count)
@@ -370,16 +386,9 @@ def searched_member_frames(config: EstimatorConfig) -> tuple[int, int]:
         weighed.append(len(rows) * frames)
         return weigh(window, frames, applied, rows, *state)
 
-    def search(log_likelihood, members, *args):
-        searched.append(len(members))
-        return search_turns(log_likelihood, members, *args)
-
     pf._weigh_window = counted
-    estimator_module.search_turns, saved = search, estimator_module.search_turns
-    try:
+    with searches_noted(lambda members: searched.append(len(members))):
         pf._search(kept, np.full(len(kept), -np.inf), 1.0)
-    finally:
-        estimator_module.search_turns = saved
     return sum(searched), sum(weighed)
 
 
@@ -410,18 +419,11 @@ def test_a_set_put_in_from_outside_is_searched_afresh():
     set's time, which can be before the frames the copy searched at the last decision: a set
     put in has no past, and the copy searches it at its next resampling as a live set is."""
     rng = np.random.default_rng(9)
-    truth = BodyState.from_arrays([4.0], [5.0], 0.4, [0.2], [1.0], 0.6,
-                                  [SHAPES.names.index("ellipse_0.75x0.33")])
+    truth = ELLIPSE_IN_FLIGHT
     config = EstimatorConfig(particle_count=200)
     pf, body = filter_watching(truth, WINDOW_FRAMES, config, rng, start=2.0)
     searched = []
-
-    def search(log_likelihood, members, *args):
-        searched.append(pf.time)
-        return search_turns(log_likelihood, members, *args)
-
-    estimator_module.search_turns, saved = search, estimator_module.search_turns
-    try:
+    with searches_noted(lambda members: searched.append(pf.time)):
         for start in (2.0, 1.0):  # the second fork at an earlier time
             kept = BodyState.from_matrix(np.tile(body.as_matrix(), (pf.pose_count, 1)))
             kept.shape[:] = np.tile(np.arange(len(SHAPES)), pf.pose_count // len(SHAPES))
@@ -429,8 +431,6 @@ def test_a_set_put_in_from_outside_is_searched_afresh():
                 pf.particles = kept.copy()
                 filter_watching(truth, WINDOW_FRAMES, config, rng, pf=pf, start=start)
             pf._search(kept, np.full(len(kept), -np.inf), 1.0)
-    finally:
-        estimator_module.search_turns = saved
     assert searched == [2.0 + (WINDOW_FRAMES - 1) * FRAME, 1.0 + (WINDOW_FRAMES - 1) * FRAME]
 
 
