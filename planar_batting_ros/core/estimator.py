@@ -348,6 +348,20 @@ class _Recovery:
                    max(0.0, 1.0 - self.fast / (config.recovery_ratio * self.slow)))
 
 
+@dataclass
+class _PendingCorrection:
+    """A frame :meth:`ParticleFilter.weigh` weighed and :meth:`ParticleFilter.refine` has
+    still to fold in."""
+
+    prior: np.ndarray  # (N,) the log weights before the frame
+    fused: np.ndarray  # (N,) the frame's log-likelihood, every camera's
+    valid: list[int]  # the cameras whose reading was weighed
+    readings: Sequence[CameraReading | None]
+    bat_angle: float  # [rad] at the frame's stamp
+    injection: float  # the share of the pose hypotheses to draw fresh
+    belief: Belief  # weigh's, whose resampled and injected refine fills in
+
+
 class ParticleFilter:
     """Shape and pose tracking of the batted object, one stamp of camera readings at a time."""
 
@@ -394,6 +408,7 @@ class ParticleFilter:
             if config.spin_walk > 0 or self._searched_per_shape > 0 else None)
         self._searched_at = -math.inf  # the stamp of the search's last frame [s]
         self._flying_since = np.zeros(0)  # (N,) each particle's last impact [s]
+        self._pending: _PendingCorrection | None = None  # what refine() has still to do
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -410,6 +425,7 @@ class ParticleFilter:
         self._window.clear()
         self._flying_since = np.full(n, stamp)
         self._searched_at = -math.inf
+        self._pending = None
 
     @property
     def weights(self) -> np.ndarray:
@@ -428,18 +444,40 @@ class ParticleFilter:
         self._window.clear()
         self._flying_since = np.full(len(particles), -np.inf)
         self._searched_at = -math.inf
+        self._pending = None
 
     # -- one update -------------------------------------------------------------------------
 
     def update(self, readings: Sequence[CameraReading | None], stamp: float, track: JointTrack,
                predicted: bool = False) -> Belief | None:
-        """Fold in the readings taken at ``stamp`` [s], one per camera of the world in its
-        order (``None``: that camera's reading did not come; all ``None``: predict only).
-        ``predicted``: the set was already moved to ``stamp`` (by :func:`predict_together`).
+        """Fold in the readings taken at ``stamp`` [s]: :meth:`weigh`, then :meth:`refine`.
+        Returns :meth:`weigh`'s belief."""
+        belief = self.weigh(readings, stamp, track, predicted)
+        self.refine()
+        return belief
 
-        Returns the belief after the update, or ``None`` when the stamp was dropped (not after
-        the previous one).
+    def weigh(self, readings: Sequence[CameraReading | None], stamp: float, track: JointTrack,
+              predicted: bool = False) -> Belief | None:
+        """Predict the set to ``stamp`` [s] and weigh it by the readings taken then, one per
+        camera of the world in its order (``None``: that camera's reading did not come; all
+        ``None``: predict only). ``predicted``: the set was already moved to ``stamp`` (by
+        :func:`predict_together`).
+
+        Returns the belief: the summary of the predicted set under its weights times the
+        frame's likelihood, before anything of the frame is resampled (the importance
+        sampling estimate); or ``None`` when the stamp was dropped (not after the previous
+        one). The set then holds those weights. What serves the frames after this one, the
+        progressive correction and the resampling with its roughening, move and search, is
+        left to :meth:`refine`, so that a node can publish the belief first; a pending
+        refinement runs before anything else here.
+
+        Why the belief comes before the correction: a sharp frame's correction resamples,
+        roughens and moves the set up to ``tempering_stages - 1`` times, and each adds its own
+        noise to the summary of the set it leaves. Summarised before it, seeds 0-19 gave the
+        same rows at N = 2,000 and a better flight row at N = 200, 0.020 m against 0.022
+        (doc/estimation.md, "The belief before the frame's resampling").
         """
+        self.refine()
         if len(readings) != len(self.cameras):
             raise PlanarBattingError(f"update needs {len(self.cameras)} readings (one per "
                                      f"camera), got {len(readings)}")
@@ -478,17 +516,32 @@ class ParticleFilter:
             # that would wipe the set out are treated as bad data.
             self.rejected_count += len(valid)
             return self._summarise(stamp, measured=False)
-        bat_angle = track.state_at(stamp)[0]
-        self._correct(fused, valid, readings, bat_angle)
-        weights = np.exp(self.log_weights)
-        belief = self._summarise(stamp, weights=weights)
-        injected = int(round(fraction * self.pose_count))
-        pose_weights = self._pose_weights(weights)
+        prior = self.log_weights
+        posterior = prior + fused
+        self.log_weights = posterior - _log_sum_exp(posterior)
+        belief = self._summarise(stamp)
+        self._pending = _PendingCorrection(prior, fused, valid, readings,
+                                           track.state_at(stamp)[0], fraction, belief)
+        return belief
+
+    def refine(self) -> None:
+        """Prepare the set weighed by :meth:`weigh` for the frames after it: fold the frame's
+        likelihood in by progressive correction (:meth:`_correct`), then resample where the
+        pose hypotheses' effective number fell below ``resample_threshold`` of them or fresh
+        ones are injected (the belief's ``resampled`` and ``injected`` then say so). Nothing
+        when no weighed frame is pending."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return
+        self.log_weights = pending.prior
+        self._correct(pending.fused, pending.valid, pending.readings, pending.bat_angle)
+        injected = int(round(pending.injection * self.pose_count))
+        pose_weights = self._pose_weights(np.exp(self.log_weights))
         if injected or 1.0 / np.sum(pose_weights ** 2) < (
                 self.config.resample_threshold * self.pose_count):
-            self._resample_set(pose_weights, injected, readings, bat_angle, 1.0)
-            belief.resampled, belief.injected = True, injected * self.shape_count
-        return belief
+            self._resample_set(pose_weights, injected, pending.readings, pending.bat_angle, 1.0)
+            pending.belief.resampled = True
+            pending.belief.injected = injected * self.shape_count
 
     def _correct(self, fused: np.ndarray, valid: list[int], readings, bat_angle: float) -> None:
         """Fold the fused log-likelihood into the weights: at once, or in up to
@@ -1024,6 +1077,8 @@ def predict_together(filters: Sequence[ParticleFilter], stamp: float,
     the set for each of its candidates. The filters share their time, configuration, simulator
     and generator (the first's draws the impact noise); follow with ``update(...,
     predicted=True)`` on each."""
+    for pf in filters:
+        pf.refine()
     first = filters[0]
     if any(pf.time != first.time for pf in filters):
         raise ValueError("filters predicted together must be at one time")

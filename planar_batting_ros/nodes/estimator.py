@@ -14,9 +14,12 @@ the bat's motion: the belief is then a function of the messages alone, and a rep
 segments and joint states with its seed reproduces the run's beliefs exactly. When sim time
 jumps back (world_sim restarted, a looping replay) by more than ``common.JUMP_BACK`` the filter, the
 bat's track and the pending segments start afresh, as tf2 buffers do. Per update it
-publishes, stamped with the segments' stamp:
+publishes, stamped with the segments' stamp, and then resamples the set for the frames after
+it (:meth:`~planar_batting_ros.core.estimator.ParticleFilter.refine`), so that no belief
+waits for that:
 
-- ``estimator/particles`` (ParticleSet, every particle) and ``estimator/particle_poses``
+- ``estimator/particles`` (ParticleSet, every particle, as the belief summarised them: weighed
+  by the frame, not yet resampled) and ``estimator/particle_poses``
   (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at
   most ``pose_array_rate`` times per second of sim time: 500 Pose objects take ~8 ms to build
   and serialize, as long as a 2,000-particle update); both only while someone subscribes;
@@ -124,7 +127,7 @@ class Estimator(Node):
         self.sync = StampSynchronizer(len(self.cameras), silence, paced=True)
         self.jumps = TimeJumps()
         self._start_afresh()
-        self.latencies: list[float] = []
+        self.latencies: list[tuple[float, float]] = []  # (to the belief, whole) [s]
         self.particles_pub = tolerant_publisher(self, ParticleSet, "estimator/particles",
                                                 SENSOR_QOS)
         self.poses_pub = tolerant_publisher(self, PoseArray, "estimator/particle_poses",
@@ -184,7 +187,7 @@ class Estimator(Node):
     def _update(self, stamp_ns: int, readings: list) -> None:
         received = time.perf_counter()
         stamp = stamp_ns / NANOSECONDS
-        summary = self.filter.update(readings, stamp, self.track)
+        summary = self.filter.weigh(readings, stamp, self.track)
         if summary is None:
             self.get_logger().warning(f"dropped a segment stamped {stamp:.3f} s, not after the "
                                    f"last ({self.filter.dropped_count} so far)",
@@ -209,14 +212,19 @@ class Estimator(Node):
                 self.marker_pub.publish(markers.estimator_markers(
                     self.simulator.shapes, summary.best.as_matrix()[0],
                     particles.position[shown], stamp))
-        self.latencies.append(time.perf_counter() - received)
+        published = time.perf_counter()
+        # The resampling that the frames after this one need, once the belief is out.
+        self.filter.refine()
+        self.latencies.append((published - received, time.perf_counter() - received))
 
     def close(self) -> None:
         if self.latencies:
-            ms = 1e3 * np.asarray(self.latencies)
+            to_belief, whole = 1e3 * np.asarray(self.latencies).T
             # Printed, not logged: at shutdown the logging context may already be gone.
-            print(f"estimator: {len(ms)} updates, processing p50 {np.median(ms):.1f} ms, "
-                  f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms, "
+            print(f"estimator: {len(whole)} updates, to the belief p50 "
+                  f"{np.median(to_belief):.1f} ms, p95 {np.percentile(to_belief, 95):.1f} ms; "
+                  f"with the resampling after it p50 {np.median(whole):.1f} ms, "
+                  f"p95 {np.percentile(whole, 95):.1f} ms, max {whole.max():.1f} ms, "
                   f"{self.filter.rejected_count} readings rejected, "
                   f"{self.filter.dropped_count} stamps dropped, {self.sync.late_count} "
                   f"segments too late to fuse{refusals(self._outputs)}",

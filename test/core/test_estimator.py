@@ -126,13 +126,16 @@ def assert_belief_is_that_of(belief, moved, w):
 
 # The first update weighs the uniform prior, the 6th one a set resampled with fresh hypotheses
 # among them (the first frames seed the set from the readings), the 16th one a set after them.
+@pytest.mark.parametrize("tempering_stages", [1, EstimatorConfig().tempering_stages])
 @pytest.mark.parametrize("frame", [1, 6, 16])
-def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame):
+def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame,
+                                                                        tempering_stages):
     """Posterior = prior x the product of the cameras' likelihoods, the prior predicted with the
-    bat's measured motion (a swinging bat), checked against the same computation done here. (The
-    law of a frame applied at once: progressive correction, on by default, resamples between
-    its tempered steps.)"""
-    pf = make_filter(process_noise_stddev=0.0, seed=frame, tempering_stages=1)
+    bat's measured motion (a swinging bat), checked against the same computation done here. The
+    belief is that of the frame weighed before anything of it is resampled, with the law of the
+    frame applied at once or in tempered steps (the first frame's is sharp enough for them):
+    the steps resample the set for the frames after it."""
+    pf = make_filter(process_noise_stddev=0.0, seed=frame, tempering_stages=tempering_stages)
     track = swinging_bat()
     stamps = 1.0 + 0.02 * np.arange(frame)  # the bat swings at 0.3-0.5 rad/s here
     truths = flying_truth(track, stamps)
@@ -141,7 +144,8 @@ def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame)
         pf.update(readings_of(truth, rng), stamp, track)
     readings = readings_of(truths[-1], rng)
     if frame == 1:
-        twin = make_filter(process_noise_stddev=0.0, seed=frame, tempering_stages=1)
+        twin = make_filter(process_noise_stddev=0.0, seed=frame,
+                           tempering_stages=tempering_stages)
         twin.initialize(stamps[0], track.state_at(stamps[0])[0])
         prior, log_prior, start = twin.particles, twin.log_weights, stamps[0]
         assert np.allclose(np.exp(log_prior), 1.0 / len(prior))
@@ -151,6 +155,34 @@ def test_an_update_weighs_the_predicted_prior_by_every_cameras_likelihood(frame)
     belief = pf.update(readings, stamps[-1], track)
     assert_belief_is_that_of(belief, *expected_posterior(pf, prior, log_prior, start,
                                                          stamps[-1], track, readings))
+    if frame == 1:
+        assert belief.resampled, "the first frame, on the uniform prior, is sharp"
+
+
+def test_weighing_and_then_refining_is_an_update():
+    """The node publishes the belief between :meth:`weigh` and :meth:`refine`; a caller who
+    never refines gets it done at its next frame. Either way the beliefs and the set are the
+    update's, bit for bit, over frames with impacts (a swinging bat) and resamplings."""
+    track = swinging_bat()
+    stamps = 0.5 + 0.02 * np.arange(60)
+    truths = flying_truth(track, stamps)
+    updated, weighed, lazy = (make_filter(seed=5) for _ in range(3))
+    resampled = 0
+    for k, (stamp, truth) in enumerate(zip(stamps, truths)):
+        readings = readings_of(truth, np.random.default_rng(k))
+        expected = updated.update(readings, stamp, track)
+        beliefs = [weighed.weigh(readings, stamp, track), lazy.weigh(readings, stamp, track)]
+        weighed.refine()
+        resampled += expected.resampled
+        for belief in beliefs:
+            assert np.array_equal(belief.mean, expected.mean)
+            assert np.array_equal(belief.shape_probability, expected.shape_probability)
+        assert beliefs[0].resampled == expected.resampled
+    lazy.refine()
+    assert resampled >= 5
+    for pf in (weighed, lazy):
+        assert np.array_equal(pf.particles.as_matrix(), updated.particles.as_matrix())
+        assert np.array_equal(pf.log_weights, updated.log_weights)
 
 
 def resolution_at(point):
@@ -206,10 +238,11 @@ def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
     poses = w.reshape(g, s).sum(axis=1)
     assume(1.0 / np.sum(poses ** 2) < pf.config.resample_threshold * g)  # a sharp frame
     assume(0.5 * np.abs(forgetful - exact).sum() > 0.15)  # a prior that matters
-    belief = pf.update(readings, stamp, track)
-    error = 0.5 * np.abs(belief.shape_probability - exact).sum()  # total variation
+    pf.update(readings, stamp, track)
+    refined = shape_posterior(pf.particles, pf.weights)  # the set the next frames meet
+    error = 0.5 * np.abs(refined - exact).sum()  # total variation
     assert error < 0.5 * (0.5 * np.abs(forgetful - exact).sum()), (
-        f"shape posterior {belief.shape_probability.round(3)}, prior x likelihood gives "
+        f"shape posterior {refined.round(3)}, prior x likelihood gives "
         f"{exact.round(3)}, the likelihood alone {forgetful.round(3)}")
 
 

@@ -98,6 +98,14 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
         assert math.isfinite(belief.entropy)
     rows, weights = conversions.particle_rows(got["particles"][-1])
     assert rows.shape == (PARTICLES, 7) and math.isclose(weights.sum(), 1.0, rel_tol=1e-9)
+    # Each particle set is the one its belief summarised: the frame's weighed set, published
+    # before the resampling the next frames need.
+    sets = {conversions.to_seconds(m.header.stamp): m for m in got["particles"]}
+    for belief in got["beliefs"]:
+        rows, weights = conversions.particle_rows(sets[conversions.to_seconds(
+            belief.header.stamp)])
+        mean = conversions.object_row(belief.mean)[:2]
+        assert np.allclose(weights @ rows[:, :2], mean, atol=1e-9), belief.header.stamp
     assert len(got["poses"][-1].poses) <= 50 + 1
     # Viewers get the scene from both nodes, at most 10 Hz of sim time each.
     assert 0.5 * 10 * SIM_SECONDS <= len(got["world_markers"]) <= 10 * SIM_SECONDS + 1
