@@ -473,8 +473,10 @@ class ParticleFilter:
 
         Why the belief comes before the correction: a sharp frame's correction resamples,
         roughens and moves the set up to ``tempering_stages - 1`` times, and each adds its own
-        noise to the summary of the set it leaves. Summarised before it, seeds 0-19 gave the
-        same rows at N = 2,000 and a better flight row at N = 200, 0.020 m against 0.022
+        noise to the summary of the set it leaves; and the node's belief waited for it.
+        Summarised before it, on seeds 0-19 N = 200's flight error was 0.020 m against 0.022
+        and its ellipse held the truth in 82.6 % of frames against 85.9 % (a sharp frame's
+        few effective hypotheses have a narrow covariance); N = 2,000's rows were as before
         (doc/estimation.md, "The belief before the frame's resampling").
         """
         self.refine()
