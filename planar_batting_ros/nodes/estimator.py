@@ -14,20 +14,21 @@ the bat's motion: the belief is then a function of the messages alone, and a rep
 segments and joint states with its seed reproduces the run's beliefs exactly. When sim time
 jumps back (world_sim restarted, a looping replay) by more than ``common.JUMP_BACK`` the filter, the
 bat's track and the pending segments start afresh, as tf2 buffers do. Per update it
-publishes, stamped with the segments' stamp, and then resamples the set for the frames after
-it (:meth:`~planar_batting_ros.core.estimator.ParticleFilter.refine`), so that no belief
-waits for that:
+publishes, stamped with the segments' stamp, the belief first and then, once the set is
+resampled for the frames after it
+(:meth:`~planar_batting_ros.core.estimator.ParticleFilter.refine`), the set:
 
-- ``estimator/particles`` (ParticleSet, every particle, as the belief summarised them: weighed
-  by the frame, not yet resampled) and ``estimator/particle_poses``
-  (geometry_msgs/PoseArray, at most ``pose_array_size`` of them, for RViz and Foxglove, at
-  most ``pose_array_rate`` times per second of sim time: 500 Pose objects take ~8 ms to build
-  and serialize, as long as a 2,000-particle update); both only while someone subscribes;
+- ``estimator/belief`` (Belief, the frame's weighed set before its resampling) and
+  ``estimator/best_pose`` (geometry_msgs/PoseWithCovarianceStamped: the best particle with the
+  set's position covariance), which wait for no resampling;
+- ``estimator/particles`` (ParticleSet, every particle, after the frame's resampling: the set
+  the planner forks its look-ahead from, as the headless experiment's planner does) and
+  ``estimator/particle_poses`` (geometry_msgs/PoseArray, at most ``pose_array_size`` of them,
+  for RViz and Foxglove, at most ``pose_array_rate`` times per second of sim time: 500 Pose
+  objects take ~8 ms to build and serialize, as long as a 2,000-particle update); both only
+  while someone subscribes;
 - ``estimator/markers`` (visualization_msgs/MarkerArray: the best particle's outline and the
-  shown particles as points), at the same rate, only while someone subscribes;
-- ``estimator/belief`` (Belief) and ``estimator/best_pose``
-  (geometry_msgs/PoseWithCovarianceStamped: the best particle with the set's position
-  covariance).
+  shown particles as points), at the same rate, only while someone subscribes.
 
 Parameters: every field of :class:`EstimatorConfig` (see ``config/estimator.yaml``, a ROS
 parameter file for this node), declared with descriptors and validated at start-up, plus
@@ -193,10 +194,13 @@ class Estimator(Node):
                                    f"last ({self.filter.dropped_count} so far)",
                                    throttle_duration_sec=5.0)
             return
-        particles, weights = self.filter.particles, self.filter.weights
         self.belief_pub.publish(conversions.belief(summary, stamp))
         self.best_pub.publish(conversions.pose_with_covariance(
             summary.best.as_matrix()[0], summary.position_covariance, stamp))
+        published = time.perf_counter()
+        # The set as the next frame meets it, which the planner forks its look-ahead from.
+        self.filter.refine()
+        particles, weights = self.filter.particles, self.filter.weights
         if self.particles_pub.get_subscription_count():
             self.particles_pub.publish(conversions.particle_set(particles, weights, stamp))
         viewers = (self.poses_pub.get_subscription_count()
@@ -212,9 +216,6 @@ class Estimator(Node):
                 self.marker_pub.publish(markers.estimator_markers(
                     self.simulator.shapes, summary.best.as_matrix()[0],
                     particles.position[shown], stamp))
-        published = time.perf_counter()
-        # The resampling that the frames after this one need, once the belief is out.
-        self.filter.refine()
         self.latencies.append((published - received, time.perf_counter() - received))
 
     def close(self) -> None:

@@ -98,14 +98,17 @@ def test_estimator_follows_the_camera(ros_graph, rclpy_node):
         assert math.isfinite(belief.entropy)
     rows, weights = conversions.particle_rows(got["particles"][-1])
     assert rows.shape == (PARTICLES, 7) and math.isclose(weights.sum(), 1.0, rel_tol=1e-9)
-    # Each particle set is the one its belief summarised: the frame's weighed set, published
-    # before the resampling the next frames need.
+    # Each set comes after its frame's resampling, the belief before it: they agree where the
+    # frame resampled nothing, and a sharp frame (the first ones, on the uniform prior) moves
+    # the set away from what its belief summarised.
     sets = {conversions.to_seconds(m.header.stamp): m for m in got["particles"]}
+    agree = []
     for belief in got["beliefs"]:
-        rows, weights = conversions.particle_rows(sets[conversions.to_seconds(
-            belief.header.stamp)])
-        mean = conversions.object_row(belief.mean)[:2]
-        assert np.allclose(weights @ rows[:, :2], mean, atol=1e-9), belief.header.stamp
+        rows, weights = conversions.particle_rows(
+            sets[conversions.to_seconds(belief.header.stamp)])
+        agree.append(np.allclose(weights @ rows[:, :2], conversions.object_row(belief.mean)[:2],
+                                 rtol=0.0, atol=1e-9))
+    assert 0.5 * len(agree) <= sum(agree) < len(agree), agree
     assert len(got["poses"][-1].poses) <= 50 + 1
     # Viewers get the scene from both nodes, at most 10 Hz of sim time each.
     assert 0.5 * 10 * SIM_SECONDS <= len(got["world_markers"]) <= 10 * SIM_SECONDS + 1
