@@ -315,7 +315,7 @@ class Belief:
     rejected_count: int  # readings rejected so far
     dropped_count: int  # out-of-order stamps dropped so far
     injected: int = 0  # particles drawn fresh in this update
-    resampled: bool = False
+    resampled: bool = False  # the update resampled the set (in a tempered step or after)
     measured: bool = True  # False when this update weighed no reading
 
 
@@ -530,13 +530,15 @@ class ParticleFilter:
         """Prepare the set weighed by :meth:`weigh` for the frames after it: fold the frame's
         likelihood in by progressive correction (:meth:`_correct`), then resample where the
         pose hypotheses' effective number fell below ``resample_threshold`` of them or fresh
-        ones are injected (the belief's ``resampled`` and ``injected`` then say so). Nothing
-        when no weighed frame is pending."""
+        ones are injected (the belief's ``resampled`` says whether either resampled, its
+        ``injected`` how many fresh particles came in). Nothing when no weighed frame is
+        pending."""
         pending, self._pending = self._pending, None
         if pending is None:
             return
         self.log_weights = pending.prior
-        self._correct(pending.fused, pending.valid, pending.readings, pending.bat_angle)
+        tempered = self._correct(pending.fused, pending.valid, pending.readings,
+                                 pending.bat_angle)
         injected = int(round(pending.injection * self.pose_count))
         pose_weights = self._pose_weights(np.exp(self.log_weights))
         if injected or 1.0 / np.sum(pose_weights ** 2) < (
@@ -544,11 +546,13 @@ class ParticleFilter:
             self._resample_set(pose_weights, injected, pending.readings, pending.bat_angle, 1.0)
             pending.belief.resampled = True
             pending.belief.injected = injected * self.shape_count
+        pending.belief.resampled |= tempered
 
-    def _correct(self, fused: np.ndarray, valid: list[int], readings, bat_angle: float) -> None:
+    def _correct(self, fused: np.ndarray, valid: list[int], readings, bat_angle: float) -> bool:
         """Fold the fused log-likelihood into the weights: at once, or in up to
         ``tempering_stages`` tempered steps with resampling between them (progressive
-        correction), each step's likelihood evaluated on the set it meets."""
+        correction), each step's likelihood evaluated on the set it meets. Returns whether it
+        resampled."""
         remaining = 1.0
         for _ in range(self.config.tempering_stages - 1):
             step = self._tempering_step(fused, remaining)
@@ -562,6 +566,7 @@ class ParticleFilter:
             fused = sum(self._log_likelihood(k, readings[k]) for k in valid)
         posterior = self.log_weights + remaining * fused
         self.log_weights = posterior - _log_sum_exp(posterior)
+        return remaining < 1.0
 
     def _pose_weights(self, weights: np.ndarray) -> np.ndarray:
         """(G,) each pose hypothesis's total weight."""

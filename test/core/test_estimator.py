@@ -238,7 +238,8 @@ def test_a_frame_applied_in_tempered_steps_still_weighs_the_prior(seed):
     poses = w.reshape(g, s).sum(axis=1)
     assume(1.0 / np.sum(poses ** 2) < pf.config.resample_threshold * g)  # a sharp frame
     assume(0.5 * np.abs(forgetful - exact).sum() > 0.15)  # a prior that matters
-    pf.update(readings, stamp, track)
+    belief = pf.update(readings, stamp, track)
+    assert belief.resampled, "a tempered step resamples"
     refined = shape_posterior(pf.particles, pf.weights)  # the set the next frames meet
     error = 0.5 * np.abs(refined - exact).sum()  # total variation
     assert error < 0.5 * (0.5 * np.abs(forgetful - exact).sum()), (
