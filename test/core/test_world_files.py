@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, example, given, settings
 from hypothesis import strategies as st
 
 from planar_batting_ros.core.config import (
@@ -221,9 +221,14 @@ def fits(path: tuple, value) -> bool | None:
 
 
 def _is_number(value) -> bool:
+    """A finite real: floats up to the largest (1.8e308) are, as are ints within a float's
+    range."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
-    return abs(value) < 1e308 and math.isfinite(value)
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond a float's range
+        return False
 
 
 def get(tree, path: tuple):
@@ -336,8 +341,20 @@ def culprits(how: str, path: tuple) -> list[str]:
     return names
 
 
+def appended_number(path: tuple, value):
+    """The mutation that appends ``value`` to the list of numbers at ``path``, as
+    :func:`mutations` gives it."""
+    tree = copy.deepcopy(DEFAULT_FILE)
+    items = get(tree, path)
+    items.append(value)
+    return tree, "append", path + (len(items) - 1,), value, (
+        "either" if _is_number(value) else "fail")
+
+
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutations())
+@example(appended_number(("goal", "deltas"), 1e308))  # a float below the largest is a number
+@example(appended_number(("goal", "deltas"), 2**1100))  # an int past a float's range is not
 def test_a_mutated_world_file_loads_as_written_or_fails_naming_the_key(mutation):
     tree, how, path, value, expected = mutation
     # Through YAML text, as a user's file would come (NaN written as .nan, and so on); with
