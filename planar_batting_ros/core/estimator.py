@@ -537,16 +537,16 @@ class ParticleFilter:
         if pending is None:
             return
         self.log_weights = pending.prior
-        tempered = self._correct(pending.fused, pending.valid, pending.readings,
-                                 pending.bat_angle)
+        resampled = self._correct(pending.fused, pending.valid, pending.readings,
+                                  pending.bat_angle)
         injected = int(round(pending.injection * self.pose_count))
         pose_weights = self._pose_weights(np.exp(self.log_weights))
         if injected or 1.0 / np.sum(pose_weights ** 2) < (
                 self.config.resample_threshold * self.pose_count):
             self._resample_set(pose_weights, injected, pending.readings, pending.bat_angle, 1.0)
-            pending.belief.resampled = True
+            resampled = True
             pending.belief.injected = injected * self.shape_count
-        pending.belief.resampled |= tempered
+        pending.belief.resampled = resampled
 
     def _correct(self, fused: np.ndarray, valid: list[int], readings, bat_angle: float) -> bool:
         """Fold the fused log-likelihood into the weights: at once, or in up to
